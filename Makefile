@@ -1,0 +1,52 @@
+# sphpose — make targets. `make demo` and `make test` work on a fresh clone.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+PIP    := $(PY) -m pip
+TORCH  ?= torch==2.13.0
+PROFILE ?= small
+DATA   ?=
+JOBS   ?= 1
+export OMP_NUM_THREADS ?= 2
+
+.PHONY: install test test-slow demo bench ablations clean
+
+# Headless rendering (moderngl over EGL) needs Mesa's EGL; install it where missing (Debian).
+# Without it the renderer falls back to embree ray casting (pip only), so failure is not fatal.
+EGL_PKGS := libegl1 libegl-mesa0 libgl1-mesa-dri libgl1
+
+$(VENV)/.installed: pyproject.toml
+	@if ! ldconfig -p 2>/dev/null | grep -q libEGL_mesa; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "installing Mesa EGL: $(EGL_PKGS)"; \
+	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $(EGL_PKGS)) \
+	      || echo "warning: could not install Mesa EGL; rendering will use the embree fallback"; \
+	  else echo "note: Mesa EGL not found and not root; rendering will use the embree fallback"; fi; \
+	fi
+	$(PYTHON) -m venv $(VENV)
+	$(PIP) install -q --upgrade pip setuptools wheel
+	# torch first and pinned: an unpinned resolve would pull a multi-GB CUDA build.
+	$(PIP) install -q "$(TORCH)"
+	$(PIP) install -q -e ".[test]"
+	@$(PY) -c "import sphpose_cli, torch; print('sphpose installed; torch', torch.__version__)"
+	@touch $@
+
+install: $(VENV)/.installed
+
+test: install
+	$(PY) -m pytest -q -n 2 --dist loadfile
+
+test-slow: install
+	$(PY) -m pytest -q -m slow
+
+demo: install
+	$(PY) scripts/demo.py
+
+bench: install
+	$(PY) scripts/bench.py
+
+ablations: install
+	$(VENV)/bin/sphpose ablate --suite all --profile $(PROFILE) $(if $(DATA),--data $(DATA)) --jobs $(JOBS)
+
+clean:
+	rm -rf $(VENV) .pytest_cache runs

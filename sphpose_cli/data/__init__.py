@@ -1,0 +1,1 @@
+"""Datasets: the BOP reader/writer (`bop`), image I/O (`images`), converters and the renderer."""

@@ -1,0 +1,92 @@
+"""Image I/O at the dataset boundary (OpenCV: 16-bit PNG bit-exact, fast).
+
+Colour images are returned as RGB uint8 (H, W, 3) — OpenCV's BGR stays inside this module.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from sphpose_cli.errors import InputError
+from sphpose_cli.utils.atomic import atomic_path
+
+
+def _cv2():
+    import cv2
+
+    return cv2
+
+
+def read_rgb(path: str | Path) -> np.ndarray:
+    """Read a colour image (PNG/JPEG; RGBA drops alpha, grey is repeated) as (H, W, 3) uint8 RGB."""
+    cv2 = _cv2()
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise InputError(path, "cannot read image (missing or not an image)")
+    if img.dtype != np.uint8:
+        raise InputError(path, f"colour image must be 8-bit, got {img.dtype}")
+    if img.ndim == 2:
+        return np.repeat(img[:, :, None], 3, axis=2)
+    if img.shape[2] == 4:
+        img = img[:, :, :3]
+    return img[:, :, ::-1].copy()
+
+
+def write_rgb(path: str | Path, rgb: np.ndarray, jpeg_quality: int = 95) -> None:
+    """Atomically write (H, W, 3) uint8 RGB as PNG or JPEG (by suffix)."""
+    cv2 = _cv2()
+    params = [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality] if Path(path).suffix.lower() in (".jpg", ".jpeg") else []
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), np.ascontiguousarray(rgb[:, :, ::-1]), params):
+            raise InputError(path, "cannot write image")
+
+
+def read_u16(path: str | Path) -> np.ndarray:
+    """Read a single-channel 16-bit PNG (depth) as (H, W) uint16; anything else is an InputError."""
+    cv2 = _cv2()
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise InputError(path, "cannot read depth image (missing or not an image)")
+    if img.ndim != 2 or img.dtype != np.uint16:
+        raise InputError(path, f"depth must be a single-channel 16-bit PNG, got {img.dtype} with shape {img.shape}")
+    return img
+
+
+def write_u16(path: str | Path, img: np.ndarray) -> None:
+    """Atomically write (H, W) uint16 as a 16-bit PNG."""
+    cv2 = _cv2()
+    if img.dtype != np.uint16 or img.ndim != 2:
+        raise ValueError(f"expected (H, W) uint16, got {img.dtype} {img.shape}")
+    with atomic_path(path) as tmp:
+        cv2.imwrite(str(tmp), img)
+
+
+def read_mask(path: str | Path) -> np.ndarray:
+    """Read a mask PNG (1- or 3-channel, 0/255 or 0/1) as (H, W) bool (any channel-0 value > 0)."""
+    cv2 = _cv2()
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise InputError(path, "cannot read mask image")
+    if img.ndim == 3:
+        img = img[:, :, 0]
+    return img > 0
+
+
+def write_mask(path: str | Path, mask: np.ndarray) -> None:
+    """Atomically write (H, W) bool as a uint8 0/255 PNG (BOP's mask convention)."""
+    cv2 = _cv2()
+    with atomic_path(path) as tmp:
+        cv2.imwrite(str(tmp), (np.asarray(mask, dtype=bool).astype(np.uint8) * 255))
+
+
+def depth_to_metres(raw: np.ndarray, depth_scale_mm: float) -> np.ndarray:
+    """BOP depth units to metres: ``depth_m = raw * depth_scale / 1000`` (float32, 0 = invalid)."""
+    return raw.astype(np.float32) * np.float32(depth_scale_mm / 1000.0)
+
+
+def metres_to_depth(depth_m: np.ndarray, depth_scale_mm: float) -> np.ndarray:
+    """Metres to BOP raw uint16 with ``depth_scale`` mm per unit (rounded; clipped to 65535)."""
+    raw = np.round(np.asarray(depth_m, dtype=np.float64) * 1000.0 / depth_scale_mm)
+    return np.clip(raw, 0, 65535).astype(np.uint16)

@@ -1,0 +1,1 @@
+"""Geometry: rotations, rigid transforms and the pinhole camera. Conventions: docs/conventions.md."""
