@@ -1,0 +1,177 @@
+"""Pose from keypoints (paper §4.1) and optional ICP refinement.
+
+- With depth: least-squares rigid fit (Kabsch/Umeyama without scale, with the reflection fix)
+  of the model keypoints onto the voted camera-frame keypoints; robust variant: the best of all
+  3-point fits by inlier count (a threshold in metres), then the refit on its inliers.
+- Without depth: PnP with RANSAC (OpenCV EPnP) on the voted keypoints projected with K, then a
+  Levenberg–Marquardt refit on the inliers.
+- ICP point-to-point: numpy + ``cKDTree`` in the core; Open3D's when ``import open3d`` works
+  (extra ``sphpose_cli[open3d]``).
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from sphpose_cli.errors import SphposeError
+from sphpose_cli.geometry.camera import project
+
+_MAX_TRIPLES = 300
+
+
+def kabsch(src: np.ndarray, dst: np.ndarray,
+           weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares rigid transform ``dst ≈ R @ src + t`` (Umeyama 1991 without scale).
+
+    Args:
+        src: (N, 3), dst: (N, 3), N ≥ 3 non-collinear; same unit.
+        weights: optional (N,) non-negative.
+    Returns:
+        R (3, 3) proper rotation (det +1: the reflection fix), t (3,).
+    """
+    src = np.asarray(src, np.float64)
+    dst = np.asarray(dst, np.float64)
+    w = np.ones(len(src)) if weights is None else np.asarray(weights, np.float64)
+    w = w / w.sum()
+    cs, cd = w @ src, w @ dst
+    H = ((src - cs) * w[:, None]).T @ (dst - cd)                 # (3, 3) cross-covariance
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0
+    R = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
+    return R, cd - R @ cs
+
+
+def fit_pose(kp_model: np.ndarray, kp_cam: np.ndarray,
+             inlier_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid pose from model keypoints to camera-frame keypoints.
+
+    Args:
+        kp_model: (K+1, 3) metres, model frame.
+        kp_cam: (K+1, 3) metres, camera frame (voted).
+        inlier_m: None: plain least squares on all keypoints. Else: every 3-keypoint fit (up to
+            300 triples) is scored by the count of keypoints with residual < inlier_m (ties:
+            smaller summed residual), and the best one's inliers are refitted.
+    Returns:
+        R_m2c (3, 3), t_m2c (3,) metres.
+    """
+    kp_model = np.asarray(kp_model, np.float64)
+    kp_cam = np.asarray(kp_cam, np.float64)
+    if kp_model.shape != kp_cam.shape or kp_model.shape[0] < 3:
+        raise SphposeError(f"fit_pose needs matching (N≥3, 3) keypoints, got {kp_model.shape} "
+                           f"and {kp_cam.shape}")
+    R, t = kabsch(kp_model, kp_cam)
+    if inlier_m is None:
+        return R, t
+    best, best_key = None, None
+    triples = list(combinations(range(len(kp_model)), 3))[:_MAX_TRIPLES]
+    for tri in triples:
+        Ri, ti = kabsch(kp_model[list(tri)], kp_cam[list(tri)])
+        res = np.linalg.norm(kp_model @ Ri.T + ti - kp_cam, axis=1)
+        inl = res < inlier_m
+        key = (inl.sum(), -res[inl].sum())
+        if best_key is None or key > best_key:
+            best, best_key = inl, key
+    if best.sum() < 3:
+        return R, t
+    return kabsch(kp_model[best], kp_cam[best])
+
+
+def fit_pose_pnp(kp_model: np.ndarray, kp_uv: np.ndarray, K: np.ndarray,
+                 reproj_px: float = 4.0) -> tuple[np.ndarray, np.ndarray]:
+    """Pose from 2D keypoints by EPnP + RANSAC (OpenCV), refined by LM on the inliers.
+
+    Args:
+        kp_model: (N, 3) metres, model frame, N ≥ 4 (9 keypoints in practice).
+        kp_uv: (N, 2) pixels (u, v) of the same keypoints (voted keypoints projected with K).
+        K: (3, 3) intrinsics; no distortion.
+        reproj_px: RANSAC inlier threshold, pixels.
+    Returns:
+        R_m2c (3, 3), t_m2c (3,) metres.
+    Raises:
+        SphposeError: if OpenCV finds no pose.
+    """
+    import cv2
+
+    obj = np.ascontiguousarray(kp_model, dtype=np.float64).reshape(-1, 1, 3)
+    img = np.ascontiguousarray(kp_uv, dtype=np.float64).reshape(-1, 1, 2)
+    Kd = np.asarray(K, dtype=np.float64)
+    ok, rvec, tvec, inl = cv2.solvePnPRansac(obj, img, Kd, None, reprojectionError=reproj_px,
+                                             iterationsCount=200, confidence=0.999,
+                                             flags=cv2.SOLVEPNP_EPNP)
+    if not ok or inl is None or len(inl) < 4:
+        raise SphposeError("PnP failed: fewer than 4 keypoints agree")
+    idx = inl.ravel()
+    rvec, tvec = cv2.solvePnPRefineLM(obj[idx], img[idx], Kd, None, rvec, tvec)
+    return cv2.Rodrigues(rvec)[0], tvec.ravel()
+
+
+def project_keypoints(kp_cam: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """(N, 3) camera-frame keypoints to (N, 2) pixels (the no-depth path's PnP input)."""
+    return project(np.asarray(kp_cam, np.float64), np.asarray(K, np.float64))
+
+
+def open3d_available() -> bool:
+    """True when ``import open3d`` works."""
+    try:
+        import open3d  # noqa: F401
+    except Exception:
+        return False
+    return True
+
+
+def icp(src_pts: np.ndarray, dst_pts: np.ndarray, R0: np.ndarray, t0: np.ndarray,
+        max_corr_m: float = 0.02, max_iter: int = 50, tol: float = 1e-8,
+        backend: str = "auto") -> tuple[np.ndarray, np.ndarray]:
+    """Point-to-point ICP refining ``dst ≈ R @ src + t`` from (R0, t0).
+
+    Args:
+        src_pts: (N, 3) model points, metres, model frame.
+        dst_pts: (M, 3) observed points (depth back-projected on the mask), metres, camera frame.
+        R0: (3, 3), t0: (3,) initial pose, metres.
+        max_corr_m: pairs farther apart than this are ignored, metres.
+        max_iter: iterations; tol: stop once the update's |ΔR|_F + |Δt| < tol (numpy path) or
+            the relative fitness/RMSE change < tol (Open3D path).
+        backend: ``"numpy"``, ``"open3d"``, or ``"auto"`` (Open3D if importable).
+    Returns:
+        R_m2c (3, 3), t_m2c (3,) metres.
+    """
+    if backend == "auto":
+        backend = "open3d" if open3d_available() else "numpy"
+    if backend == "open3d":
+        return _icp_open3d(src_pts, dst_pts, R0, t0, max_corr_m, max_iter, tol)
+    if backend != "numpy":
+        raise SphposeError(f"unknown ICP backend {backend!r}")
+    src = np.asarray(src_pts, np.float64)
+    dst = np.asarray(dst_pts, np.float64)
+    tree = cKDTree(dst)
+    R, t = np.asarray(R0, np.float64).copy(), np.asarray(t0, np.float64).copy()
+    for _ in range(max_iter):
+        x = src @ R.T + t
+        d, j = tree.query(x, k=1, distance_upper_bound=max_corr_m)
+        ok = np.isfinite(d)
+        if ok.sum() < 3:
+            break
+        dR, dt = kabsch(x[ok], dst[j[ok]])
+        R, t = dR @ R, dR @ t + dt
+        if np.linalg.norm(dR - np.eye(3)) + np.linalg.norm(dt) < tol:
+            break
+    return R, t
+
+
+def _icp_open3d(src_pts, dst_pts, R0, t0, max_corr_m, max_iter, tol):
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+    src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(src_pts, np.float64)))
+    dst = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(dst_pts, np.float64)))
+    T0 = np.eye(4)
+    T0[:3, :3], T0[:3, 3] = R0, t0
+    res = reg.registration_icp(src, dst, max_corr_m, T0,
+                               reg.TransformationEstimationPointToPoint(),
+                               reg.ICPConvergenceCriteria(relative_fitness=tol, relative_rmse=tol,
+                                                          max_iteration=max_iter))
+    T = np.asarray(res.transformation)
+    return T[:3, :3].copy(), T[:3, 3].copy()

@@ -1,0 +1,97 @@
+"""Kabsch/Umeyama, robust keypoint fit, PnP, ICP (numpy vs Open3D)."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from sphpose_cli.geometry.camera import project, transform
+from sphpose_cli.geometry.rotations import angle_between, random_rotations
+from sphpose_cli.model.graph.fitting import (fit_pose, fit_pose_pnp, icp, kabsch,
+                                             open3d_available, project_keypoints)
+
+K = np.array([[572.4, 0, 325.3], [0, 573.6, 242.0], [0, 0, 1]])
+
+
+def pose(rng):
+    return random_rotations(1, rng)[0], np.array([0.05, -0.03, 0.8]) + rng.normal(0, 0.02, 3)
+
+
+def test_noiseless_keypoints_recover_pose(rng):
+    for _ in range(5):
+        R, t = pose(rng)
+        kp_m = rng.uniform(-0.08, 0.08, size=(9, 3))
+        for thr in (None, 0.01):
+            R_est, t_est = fit_pose(kp_m, transform(kp_m, R, t), inlier_m=thr)
+            assert np.abs(R_est - R).max() < 1e-6 and np.abs(t_est - t).max() < 1e-6
+
+
+def test_reflection_fix_gives_proper_rotation(rng):
+    src = rng.normal(size=(10, 3))
+    dst = src * np.array([1.0, 1.0, -1.0])           # a mirror: best orthogonal map has det −1
+    R, _ = kabsch(src, dst)
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+
+
+def test_weighted_kabsch_ignores_zero_weight(rng):
+    R, t = pose(rng)
+    src = rng.normal(size=(6, 3)) * 0.1
+    dst = transform(src, R, t)
+    dst[0] += 5.0
+    w = np.array([0.0, 1, 1, 1, 1, 1])
+    R_est, t_est = kabsch(src, dst, w)
+    np.testing.assert_allclose(R_est, R, atol=1e-9)
+    np.testing.assert_allclose(t_est, t, atol=1e-9)
+
+
+def test_robust_fit_rejects_outlier_keypoints(rng):
+    R, t = pose(rng)
+    kp_m = rng.uniform(-0.08, 0.08, size=(9, 3))
+    kp_c = transform(kp_m, R, t)
+    kp_c[[2, 6]] += [[0.05, 0.0, 0.0], [0.0, -0.04, 0.03]]
+    R_ls, _ = fit_pose(kp_m, kp_c)
+    R_rb, t_rb = fit_pose(kp_m, kp_c, inlier_m=0.01)
+    assert np.abs(R_rb - R).max() < 1e-6 and np.abs(t_rb - t).max() < 1e-6
+    assert np.abs(R_ls - R).max() > 1e-3            # plain least squares is pulled away
+
+
+def test_pnp_recovers_pose_from_exact_projections(rng):
+    for _ in range(3):
+        R, t = pose(rng)
+        kp_m = rng.uniform(-0.08, 0.08, size=(9, 3))
+        uv = project(transform(kp_m, R, t), K)
+        R_est, t_est = fit_pose_pnp(kp_m, uv, K)
+        assert angle_between(R_est, R) < 1e-6 and np.abs(t_est - t).max() < 1e-6
+
+
+def test_pnp_with_one_outlier_and_project_keypoints(rng):
+    R, t = pose(rng)
+    kp_m = rng.uniform(-0.08, 0.08, size=(9, 3))
+    kp_c = transform(kp_m, R, t)
+    uv = project_keypoints(kp_c, K)
+    np.testing.assert_allclose(uv, project(kp_c, K))
+    uv[4] += [40.0, -25.0]
+    R_est, t_est = fit_pose_pnp(kp_m, uv, K, reproj_px=3.0)
+    assert angle_between(R_est, R) < 1e-6 and np.abs(t_est - t).max() < 1e-6
+
+
+def _icp_case(rng):
+    model = rng.uniform(-0.05, 0.05, size=(1500, 3)) * [1.0, 0.6, 0.3]
+    R, t = pose(rng)
+    dst = transform(model, R, t)
+    dR = Rotation.from_rotvec([0.02, -0.025, 0.01]).as_matrix()    # ~2 degrees, then ~5 mm
+    return model, dst, R, t, dR @ R, t + [0.004, -0.002, 0.003]
+
+
+def test_icp_numpy_recovers_small_perturbation(rng):
+    model, dst, R, t, R0, t0 = _icp_case(rng)
+    R_est, t_est = icp(model, dst, R0, t0, max_corr_m=0.02, max_iter=60, backend="numpy")
+    assert angle_between(R_est, R) < 1e-4 and np.abs(t_est - t).max() < 1e-4
+
+
+@pytest.mark.skipif(not open3d_available(), reason="open3d not installed (extra sphpose_cli[open3d])")
+def test_icp_open3d_agrees_with_numpy(rng):
+    model, dst, R, t, R0, t0 = _icp_case(rng)
+    R_np, t_np = icp(model, dst, R0, t0, 0.02, 60, backend="numpy")
+    R_o3, t_o3 = icp(model, dst, R0, t0, 0.02, 60, backend="open3d")
+    assert angle_between(R_np, R_o3) < 1e-4 and np.abs(t_np - t_o3).max() < 1e-4
