@@ -1,12 +1,65 @@
-"""`sphpose eval` (issue #2)."""
+"""`sphpose eval` (issue #2): score any method's poses with one evaluator.
+
+Imports of the evaluator happen inside the command (it never imports torch).
+"""
 
 from __future__ import annotations
 
-from sphpose_cli.cli.common import command, not_yet
+import math
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from sphpose_cli.cli.common import command, console
 from sphpose_cli.cli.main import app
 
 
-@command(app, "eval", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
-def eval_cmd() -> None:
-    """Not built yet (issue #2)."""
-    not_yet(2, "sphpose eval")
+@command(app, "eval")
+def eval_cmd(
+    data: Path = typer.Option(..., "--data", help="BOP dataset folder (with optional dataset.json)."),
+    predictions: Path = typer.Option(..., "--predictions",
+                                     help="BOP results CSV, a PoseCNN/DenseFusion .mat folder, or an errors.csv."),
+    fmt: str = typer.Option("bop", "--format", help="bop | posecnn | densefusion | errors (re-table an errors.csv)."),
+    rois: Optional[Path] = typer.Option(None, "--rois", help="DenseFusion: the PoseCNN results folder (rois = classes)."),
+    posecnn_icp: bool = typer.Option(False, "--posecnn-icp", help="PoseCNN: score poses_icp instead of poses."),
+    split: str = typer.Option("test", "--split", help="BOP split folder of the ground truth."),
+    targets: Optional[Path] = typer.Option(None, "--targets",
+                                           help="test_targets_bop19.json or keyframe.txt: score only these."),
+    table: str = typer.Option(..., "--table", help="ycb (VOCap AUC, 0.1 m) | linemod (accuracy < 0.1 x diameter)."),
+    out: Path = typer.Option(..., "--out", help="Output folder: errors.csv, table_*.csv/.md/.tex, plots/."),
+    name: Optional[str] = typer.Option(None, "--name", help="Label of this run in tables and plots."),
+    plots: bool = typer.Option(True, "--plots/--no-plots", help="Write the accuracy-threshold PNGs."),
+) -> None:
+    """Score pose predictions: ADD, ADD-S, the YCB-Video AUC table or the LINEMOD 0.1d table."""
+    from sphpose_cli.eval.run import run_eval
+
+    summary = run_eval(data, predictions, fmt=fmt, split=split, targets=targets, table=table, out_dir=out,
+                       name=name, rois=rois, icp=posecnn_icp, plots=plots)
+    print_summary(summary)
+
+
+def print_summary(summary: dict) -> None:
+    """The table of this run on the terminal (rich)."""
+    from rich.table import Table
+
+    cols = summary["columns"]
+    t = Table(title=f"{summary['name']}: {summary['table']} table, {summary['split']} "
+                    f"({summary['found']}/{summary['instances']} instances found)")
+    heads = {"auc_adds": "ADD-S AUC", "auc_add": "ADD AUC", "auc_add_or_s": "ADD(-S) AUC",
+             "acc_adds_2cm": "ADD-S<2cm", "acc_add_01d": "ADD<0.1d", "acc_adds_01d": "ADD-S<0.1d",
+             "acc_add_or_s_01d": "ADD(-S)<0.1d"}
+    t.add_column("object")
+    t.add_column("n", justify="right")
+    for c in cols[4:]:
+        t.add_column(heads.get(c, c), justify="right")
+    for r in summary["rows"]:
+        label = str(r["object"]) + ("*" if r["symmetric"] is True else "")
+        vals = ["–" if r[c] is None or (isinstance(r[c], float) and math.isnan(r[c])) else f"{r[c]:.1f}"
+                for c in cols[4:]]
+        t.add_row(label, str(r["instances"]), *vals, end_section=r["object"] in ("MEAN",))
+    console.print(t)
+    console.print(f"* symmetric (ADD-S in ADD(-S)); ALL = pooled curve, MEAN = mean of objects. "
+                  f"Wrote {summary['out_dir']}/ ({', '.join(f for f in summary['files'] if not f.startswith('plots/'))}"
+                  f"{', plots/' if any(f.startswith('plots/') for f in summary['files']) else ''}).",
+                  highlight=False)
