@@ -1,0 +1,8 @@
+"""Fixture generators of tests/convert are plain modules beside the tests."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
