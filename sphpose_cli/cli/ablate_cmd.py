@@ -1,12 +1,37 @@
-"""`sphpose ablate` (issue #8)."""
+"""`sphpose ablate` (issue #8): the paper's ablation tables, cached by config hash."""
 
 from __future__ import annotations
 
-from sphpose_cli.cli.common import command, not_yet
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from sphpose_cli.cli.common import command, console
 from sphpose_cli.cli.main import app
 
 
-@command(app, "ablate", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
-def ablate_cmd() -> None:
-    """Not built yet (issue #8)."""
-    not_yet(8, "sphpose ablate")
+@command(app, "ablate")
+def ablate_cmd(
+    suite: str = typer.Option("all", "--suite", help="grid, sl, coarse, regression, matching, "
+                              "depth, mnist, a comma list, or all."),
+    profile: str = typer.Option("small", "--profile", help="Config profile: mini, small, paper."),
+    data: Optional[Path] = typer.Option(None, "--data", help="Prepared BOP dataset; default: "
+                                        "render datasets/synthetic-PROFILE (resumable)."),
+    jobs: int = typer.Option(1, "--jobs", min=1, help="Trainings run in parallel (threads split)."),
+    force: bool = typer.Option(False, "--force", help="Retrain and re-evaluate every run."),
+    seed: int = typer.Option(0, "--seed", help="Training seed of every run."),
+    out: Path = typer.Option(Path("results/ablations"), "--out", help="Tables folder."),
+    runs: Path = typer.Option(Path("runs/ablations"), "--runs", help="Run cache folder."),
+    epochs: Optional[int] = typer.Option(None, "--epochs", min=1, help="Training epochs per run; "
+                                         "default: the profile's epochs × the ablation scale."),
+    device: Optional[str] = typer.Option(None, "--device", help="Passed to sphpose train."),
+) -> None:
+    """Reproduce the paper's ablation tables into OUT/<table>.csv and .md (cached runs)."""
+    from sphpose_cli.ablation.ablate import AblateOptions, run_ablations
+
+    opts = AblateOptions(suites=[suite], profile=profile, data=data, jobs=jobs, force=force,
+                         seed=seed, out=out, runs_root=runs, epochs=epochs, device=device)
+    report = run_ablations(opts, log=lambda s: console.print(s, markup=False, highlight=False))
+    console.print(f"wrote {len(report.written)} files under {out} in {report.seconds / 60:.1f} min",
+                  markup=False)

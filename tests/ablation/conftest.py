@@ -1,0 +1,104 @@
+"""Fixtures of the ablation tests: the fake ``sphpose`` (in-process) and a fake config backend."""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+FAKE_PATH = Path(__file__).with_name("fake_sphpose.py")
+_spec = importlib.util.spec_from_file_location("fake_sphpose", FAKE_PATH)
+fake = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(fake)
+
+#: defaults of the fake config tree: an override equal to one does not change the hash.
+DEFAULTS = {"sphere.grid": "20", "model.refine": "true", "model.matching": "bipartite",
+            "model.use_depth": "true", "model.use_sphere": "true", "model.rotation_head": "sphere",
+            "model.regression": "graph", "model.target": "keypoints"}
+
+
+class FakeBackend:
+    """Config hash = SHA of the profile and the non-default overrides (like a resolved config)."""
+
+    def __init__(self, epochs: int = 10):
+        self.epochs = epochs
+        self.calls = 0
+
+    def config_hash(self, profile, overrides):
+        self.calls += 1
+        kv = dict(o.split("=", 1) for o in overrides)
+        unknown = set(kv) - set(DEFAULTS)
+        assert not unknown, unknown
+        eff = {k: v for k, v in kv.items() if DEFAULTS[k] != v}
+        return hashlib.sha256(json.dumps([profile, sorted(eff.items())]).encode()).hexdigest()[:12]
+
+    def default_epochs(self, profile):
+        return self.epochs
+
+
+def in_process_runner(argv, log, env):
+    """A CommandRunner calling the fake in-process; ``argv[0]`` is the fake's 'program'."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    import os
+
+    old = dict(os.environ)
+    os.environ.update({k: v for k, v in env.items() if k.startswith("FAKE_")})
+    try:
+        return fake.main([str(a) for a in argv[1:]])
+    finally:
+        os.environ.clear()
+        os.environ.update(old)
+
+
+def in_process_probe(sphpose, words):
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        fake.main([*words, "--help"])
+    return buf.getvalue()
+
+
+def calls(path: Path, cmd: str | None = None) -> list[dict]:
+    if not path.exists():
+        return []
+    rows = [json.loads(x) for x in path.read_text().splitlines()]
+    return [r for r in rows if cmd is None or r["cmd"] == cmd]
+
+
+@pytest.fixture
+def fake_env(tmp_path, monkeypatch):
+    """Work in tmp_path with FAKE_CALLS recording every call; yields the calls file."""
+    monkeypatch.chdir(tmp_path)
+    path = tmp_path / "calls.jsonl"
+    monkeypatch.setenv("FAKE_CALLS", str(path))
+    monkeypatch.delenv("FAKE_FAIL", raising=False)
+    monkeypatch.delenv("FAKE_KILL_ONCE", raising=False)
+    monkeypatch.setenv("FAKE_INFER_SET", "1")
+    return path
+
+
+FAKE_PREFIX = ["fake-sphpose"]
+SCRIPT_PREFIX = [sys.executable, str(FAKE_PATH)]
+
+
+class Kit:
+    """Everything a test needs to drive the ablation runner with the fake ``sphpose``."""
+
+    FakeBackend = FakeBackend
+    runner = staticmethod(in_process_runner)
+    probe = staticmethod(in_process_probe)
+    calls = staticmethod(calls)
+    fake = fake
+    prefix = FAKE_PREFIX
+    script = SCRIPT_PREFIX
+
+
+@pytest.fixture
+def kit() -> type[Kit]:
+    return Kit

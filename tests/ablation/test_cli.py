@@ -1,0 +1,38 @@
+"""`sphpose ablate` command line and docs/ablations.md staying in sync with the suite table."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+from sphpose_cli.ablation.suites import VARIANTS, variant_overrides
+from sphpose_cli.cli.main import app
+
+DOCS = Path(__file__).resolve().parents[2] / "docs" / "ablations.md"
+
+
+def test_unknown_suite_is_one_line_exit_2(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(app, ["ablate", "--suite", "gird", "--profile", "mini"])
+    assert res.exit_code == 2
+    assert "unknown suite 'gird'" in res.output and "Traceback" not in res.output
+
+
+def test_missing_data_folder_is_one_line(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(app, ["ablate", "--suite", "matching", "--profile", "mini",
+                                   "--data", str(tmp_path / "nope")])
+    assert res.exit_code == 2 and "dataset folder not found" in res.output
+
+
+def test_docs_list_every_variant_and_override():
+    text = DOCS.read_text()
+    for name in VARIANTS:
+        train, infer = variant_overrides(name)
+        row = next((line for line in text.splitlines() if f"| `{name}` |" in line), None)
+        assert row is not None, name
+        for o in train + infer:
+            assert o in row, (name, o)
+        if not train and not infer:
+            assert "(base)" in row, name

@@ -1,0 +1,88 @@
+"""Dedup of variants into runs by config hash; cache keys."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from sphpose_cli.ablation import plan as P
+from sphpose_cli.ablation.suites import SUITES
+
+POSE = list(SUITES)
+
+
+def _plan(kit, infer_set=True, **kw):
+    args = dict(profile="mini", data=Path("d"), seed=0, backend=kit.FakeBackend(),
+                infer_set=infer_set, epochs=4, fingerprint="fp")
+    args.update(kw)
+    return P.build_plan(POSE, **args)
+
+
+def test_all_suites_dedupe_to_twelve_trainings_with_infer_set(kit):
+    plan = _plan(kit)
+    assert len(plan.refs) == 18
+    assert len(plan.runs) == 12
+    base = plan.refs[("grid", "g20")].run_key
+    for sv in [("sl", "with_sl"), ("coarse", "refined"), ("coarse", "coarse"),
+               ("regression", "graph_keypoints"), ("matching", "bipartite"), ("depth", "depth")]:
+        assert plan.refs[sv].run_key == base, sv
+    assert plan.refs[("coarse", "coarse")].eval_slug == "model.refine-false"
+    assert plan.refs[("coarse", "refined")].eval_slug == "default"
+    assert set(plan.runs[base].evals) == {"default", "model.refine-false"}
+    # the base run keeps the union of the tables its rows need
+    assert plan.runs[base].evals["default"].tables == ("linemod", "ycb")
+    assert plan.runs[base].evals["model.refine-false"].tables == ("ycb",)
+    assert plan.epochs == 4
+
+
+def test_without_infer_set_the_coarse_row_is_its_own_training(kit):
+    plan = _plan(kit, infer_set=False)
+    assert len(plan.runs) == 13
+    coarse = plan.runs[plan.refs[("coarse", "coarse")].run_key]
+    assert coarse.train_overrides == ("model.refine=false",)
+    assert list(coarse.evals) == ["default"]
+    assert plan.refs[("coarse", "coarse")].run_key != plan.refs[("coarse", "refined")].run_key
+
+
+def test_key_depends_on_config_seed_epochs_and_data(kit):
+    a = _plan(kit)
+    key = a.refs[("grid", "mlp")].run_key
+    assert _plan(kit).refs[("grid", "mlp")].run_key == key
+    assert _plan(kit, seed=1).refs[("grid", "mlp")].run_key != key
+    assert _plan(kit, epochs=5).refs[("grid", "mlp")].run_key != key
+    assert _plan(kit, fingerprint="other").refs[("grid", "mlp")].run_key != key
+    assert P.run_key("h", 0, 4, "fp") == P.run_key("h", 0, 4, "fp")
+    assert len(P.run_key("h", 0, 4, "fp")) == 16
+
+
+def test_default_epochs_come_from_the_profile(kit):
+    plan = P.build_plan(["matching"], "mini", Path("d"), 0, kit.FakeBackend(epochs=20), True,
+                        fingerprint="fp")
+    assert plan.epochs == 3  # 20 x EPOCH_SCALE["mini"] = 0.15
+    plan = P.build_plan(["matching"], "small", Path("d"), 0, kit.FakeBackend(epochs=30), True,
+                        fingerprint="fp")
+    assert plan.epochs == 1
+
+
+def test_data_fingerprint_tracks_the_manifest(tmp_path):
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "models_info.json").write_text("{}")
+    a = P.data_fingerprint(tmp_path)
+    assert P.data_fingerprint(tmp_path) == a
+    (tmp_path / "dataset.json").write_text('{"name": "x"}')
+    b = P.data_fingerprint(tmp_path)
+    assert b != a
+    (tmp_path / "models" / "models_info.json").write_text('{"1": {}}')
+    assert P.data_fingerprint(tmp_path) != b
+
+
+def test_eval_slug():
+    assert P.eval_slug(()) == "default"
+    assert P.eval_slug(("model.refine=false", "model.icp=true")) == "model.refine-false-model.icp-true"
+
+
+def test_real_config_dedupes_the_same_way():
+    pytest = __import__("pytest")
+    pytest.importorskip("sphpose_cli.config")
+    plan = P.build_plan(POSE, "mini", Path("d"), 0, P.SphposeConfigBackend(), True, fingerprint="fp")
+    assert len(plan.runs) == 12
+    assert plan.epochs == 3   # the mini profile trains 20 epochs; ablations 0.15 of that
