@@ -1,0 +1,215 @@
+"""What the network needs to know about a dataset, saved into every checkpoint.
+
+:class:`DatasetMeta` holds the object list (class index ``c = position + 1``, 0 = background),
+names, the ADD(-S) symmetric flags, surface points (with normals) sampled from each model for
+the losses, the K + 1 keypoints of the graph branch, diameters, the mean object depth (plane
+initialisation without depth) and the image size. ``to_dict``/``from_dict`` make it part of a
+checkpoint, so ``sphpose infer`` needs only the run folder.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sphpose_cli.errors import SphposeError
+
+META_VERSION = 1
+
+
+@dataclass
+class DatasetMeta:
+    """Dataset facts, metres inside.
+
+    obj_ids: object ids in dataset order; names, symmetric: per object, same order.
+    model_points: obj_id → (N, 3) float32 surface points, metres, model frame.
+    model_normals: obj_id → (N, 3) float32 unit outward normals (model frame), or absent.
+    keypoints: obj_id → (K+1, 3) float32 metres, model frame (rows 0..K-1 FPS, row K centre).
+    diameters_m: obj_id → diameter, metres. mean_depth_m: mean GT z of the training split.
+    image_size: (W, H) pixels.
+    """
+
+    obj_ids: list[int]
+    names: list[str]
+    symmetric: list[bool]
+    model_points: dict[int, np.ndarray]
+    keypoints: dict[int, np.ndarray]
+    diameters_m: dict[int, float]
+    mean_depth_m: float
+    image_size: tuple[int, int]
+    model_normals: dict[int, np.ndarray] | None = None
+    dataset_name: str = ""
+
+    @property
+    def num_classes(self) -> int:
+        """N + 1 segmentation classes (background = 0)."""
+        return len(self.obj_ids) + 1
+
+    def cls_of(self, obj_id: int) -> int:
+        """Class index of an object id (position in ``obj_ids`` + 1)."""
+        try:
+            return self.obj_ids.index(int(obj_id)) + 1
+        except ValueError:
+            raise SphposeError(f"object {obj_id} is not one of this model's objects {self.obj_ids}") from None
+
+    def obj_of(self, cls: int) -> int:
+        """Object id of a class index ≥ 1."""
+        return self.obj_ids[int(cls) - 1]
+
+    def is_symmetric(self, obj_id: int) -> bool:
+        return bool(self.symmetric[self.cls_of(obj_id) - 1])
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_dataset(cls, ds, keypoints_path: str | Path | None = None, num_keypoints: int = 8,
+                     num_points: int = 2000, seed: int = 0) -> "DatasetMeta":
+        """Build from a :class:`~sphpose_cli.data.bop.BopDataset`.
+
+        Keypoints are read from ``keypoints_path`` (default ``<dataset>/models/
+        sphpose_keypoints.json``); if that file is missing or has another K they are computed
+        (seeded FPS over the mesh vertices + bbox centre, ``graph.keypoints``) and saved there
+        (kept in memory only when the folder is read-only).
+
+        Args:
+            ds: the dataset. num_keypoints: K. num_points: surface points per object.
+            seed: seed of the surface sampling and of FPS.
+        """
+        from sphpose_cli.model.graph.keypoints import KEYPOINTS_FILE, load_keypoints, object_keypoints, save_keypoints
+
+        kp_path = Path(keypoints_path) if keypoints_path else ds.models_dir / KEYPOINTS_FILE
+        obj_ids = list(ds.obj_ids)
+        kps = load_keypoints(kp_path) if kp_path.is_file() else {}
+        if any(i not in kps or len(kps[i]) != num_keypoints + 1 for i in obj_ids):
+            kps = {i: object_keypoints(ds.model(i).vertices, num_keypoints, seed) for i in obj_ids}
+            try:
+                save_keypoints(kp_path, kps)
+            except OSError:
+                pass
+        pts, nrm = {}, {}
+        for k, i in enumerate(obj_ids):
+            p, n = sample_model_surface(ds.model(i), num_points, seed + k)
+            pts[i] = p.astype(np.float32)
+            if n is not None:
+                nrm[i] = n.astype(np.float32)
+        return cls(obj_ids=obj_ids, names=[ds.name(i) for i in obj_ids],
+                   symmetric=[bool(ds.objects[i].symmetric) for i in obj_ids], model_points=pts,
+                   keypoints={i: np.asarray(kps[i], np.float32) for i in obj_ids},
+                   diameters_m={i: float(ds.objects[i].diameter_m) for i in obj_ids},
+                   mean_depth_m=float(ds.mean_object_depth_m()), image_size=dataset_image_size(ds),
+                   model_normals=nrm if len(nrm) == len(obj_ids) else None,
+                   dataset_name=(ds.manifest.name if ds.manifest and ds.manifest.name else ds.root.name))
+
+    # ------------------------------------------------------------------ persistence
+    def to_dict(self) -> dict:
+        """Plain data (lists) for ``torch.save``/JSON; inverse of :meth:`from_dict`."""
+        arr = lambda d: {str(k): np.asarray(v).tolist() for k, v in d.items()}  # noqa: E731
+        return {"version": META_VERSION, "obj_ids": list(self.obj_ids), "names": list(self.names),
+                "symmetric": list(self.symmetric), "model_points": arr(self.model_points),
+                "model_normals": None if self.model_normals is None else arr(self.model_normals),
+                "keypoints": arr(self.keypoints),
+                "diameters_m": {str(k): float(v) for k, v in self.diameters_m.items()},
+                "mean_depth_m": float(self.mean_depth_m), "image_size": list(self.image_size),
+                "dataset_name": self.dataset_name}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "DatasetMeta":
+        if not isinstance(d, dict) or d.get("version") != META_VERSION:
+            raise SphposeError("checkpoint has no compatible dataset meta (re-train with this version)")
+        arr = lambda x: {int(k): np.asarray(v, np.float32) for k, v in x.items()}  # noqa: E731
+        return cls(obj_ids=[int(i) for i in d["obj_ids"]], names=list(d["names"]),
+                   symmetric=[bool(s) for s in d["symmetric"]], model_points=arr(d["model_points"]),
+                   keypoints=arr(d["keypoints"]),
+                   diameters_m={int(k): float(v) for k, v in d["diameters_m"].items()},
+                   mean_depth_m=float(d["mean_depth_m"]), image_size=tuple(int(x) for x in d["image_size"]),
+                   model_normals=None if d.get("model_normals") is None else arr(d["model_normals"]),
+                   dataset_name=d.get("dataset_name", ""))
+
+    # ------------------------------------------------------------------ loss targets
+    def visible_points(self, obj_id: int, R_m2c: np.ndarray, t_m2c: np.ndarray, K: np.ndarray,
+                       n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` camera-facing surface points of an instance, camera frame (Chamfer target).
+
+        See :func:`visible_surface_points`; ``R_m2c`` (3, 3), ``t_m2c`` (3,) metres, ``K`` (3, 3).
+        Returns (n, 3) float32 metres, camera frame.
+        """
+        nrm = None if self.model_normals is None else self.model_normals[obj_id]
+        return visible_surface_points(self.model_points[obj_id], nrm, R_m2c, t_m2c, K, n, rng,
+                                      self.diameters_m[obj_id]).astype(np.float32)
+
+
+def sample_model_surface(mesh, n: int, seed: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """Area-uniform surface samples of a mesh (trimesh), or vertices of a point-cloud model.
+
+    Args:
+        mesh: :class:`~sphpose_cli.data.ply.PlyData` in metres (faces may be None).
+        n: points to return. seed: sampling seed.
+    Returns:
+        points (n, 3) metres model frame; normals (n, 3) unit (face normals) or None.
+    """
+    rng = np.random.default_rng(seed)
+    V = np.asarray(mesh.vertices, np.float64)
+    if mesh.faces is not None and len(mesh.faces):
+        import trimesh
+
+        tm = trimesh.Trimesh(V, np.asarray(mesh.faces), process=False)
+        pts, fi = trimesh.sample.sample_surface(tm, n, seed=rng)
+        return np.asarray(pts), np.asarray(tm.face_normals[fi])
+    idx = rng.choice(len(V), size=n, replace=len(V) < n)
+    nrm = None if mesh.normals is None else np.asarray(mesh.normals, np.float64)[idx]
+    return V[idx], nrm
+
+
+def visible_surface_points(pts_m: np.ndarray, normals: np.ndarray | None, R_m2c: np.ndarray,
+                           t_m2c: np.ndarray, K: np.ndarray, n: int, rng: np.random.Generator,
+                           diameter_m: float) -> np.ndarray:
+    """Surface points seen by the camera: front-facing and unoccluded by the object itself.
+
+    Front-facing: ``(R n)·(−x_c) > 0`` (skipped without normals). Self-occlusion: a point z-buffer
+    in the image, cells chosen so that about 4 points fall in each; a point is visible when its
+    depth is within ``0.05 · diameter`` of the nearest point in its cell. Fixed count ``n``
+    (drawn with replacement if fewer are visible).
+
+    Args:
+        pts_m: (N, 3) model points, metres, model frame; normals: (N, 3) or None.
+        R_m2c: (3, 3); t_m2c: (3,) metres; K: (3, 3) pixels.
+        n: points returned; rng: numpy Generator; diameter_m: object diameter, metres.
+    Returns:
+        (n, 3) float64 metres, camera frame.
+    """
+    R = np.asarray(R_m2c, np.float64)
+    x = np.asarray(pts_m, np.float64) @ R.T + np.asarray(t_m2c, np.float64).reshape(1, 3)
+    keep = np.ones(len(x), bool)
+    if normals is not None:
+        keep &= np.einsum("ij,ij->i", np.asarray(normals, np.float64) @ R.T, -x) > 0
+    keep &= x[:, 2] > 1e-6
+    if keep.sum() < 4:
+        keep = x[:, 2] > 1e-6 if (x[:, 2] > 1e-6).any() else np.ones(len(x), bool)
+    cand = x[keep]
+    uv = cand[:, :2] / cand[:, 2:3] * np.array([K[0, 0], K[1, 1]]) + np.array([K[0, 2], K[1, 2]])
+    lo, hi = uv.min(0), uv.max(0)
+    cells = max(1.0, np.sqrt(len(cand) / 10.0))
+    cell = np.maximum((hi - lo) / cells, 1e-6)
+    ij = np.floor((uv - lo) / cell).astype(np.int64)
+    key = ij[:, 0] * (int(cells) + 2) + ij[:, 1]
+    _, inv = np.unique(key, return_inverse=True)
+    zmin = np.full(inv.max() + 1, np.inf)
+    np.minimum.at(zmin, inv, cand[:, 2])
+    vis = cand[cand[:, 2] <= zmin[inv] + 0.05 * diameter_m]
+    idx = rng.choice(len(vis), size=n, replace=len(vis) < n)
+    return vis[idx]
+
+
+def dataset_image_size(ds) -> tuple[int, int]:
+    """(W, H) from ``camera.json``, else from the first RGB image of the first split."""
+    cam = ds.camera_json()
+    if "width" in cam and "height" in cam:
+        return int(cam["width"]), int(cam["height"])
+    for split in ds.splits():
+        for scene, im in ds.frames(split)[:1]:
+            from PIL import Image
+
+            with Image.open(ds.rgb_path(split, scene, im)) as img:
+                return int(img.width), int(img.height)
+    raise SphposeError(f"{ds.root}: cannot tell the image size (no camera.json and no images)")

@@ -1,0 +1,352 @@
+"""The assembled network (paper Fig. "overall structure"; docs/network.md).
+
+Per image: segmentation CNN → (N+1)-class logits, per-pixel features, multi-scale taps. Per object
+(GT visible masks at training, predicted masks — or GT for oracle runs — at inference):
+
+1. crop the per-pixel features ⊕ the mask to ``crop_size²`` around the mask;
+2. rotation head (``sphpose_cli.model.sphere``: spherical correlation on the G³ grid, or MLP) →
+   coarse allocentric rotation, turned to ``R_m2c`` by the crop centre's viewing ray;
+   the baseline head (direct 6D + translation regression) where the variant needs it;
+3. Poisson-disc sampling in the mask → static grid graph placed on it, lifted by depth or onto
+   the mean-depth plane, filled by bipartite/closest matching (``sphpose_cli.model.graph``);
+4. vertex features = CNN taps at the assigned samples ⊕ spherical features at the same 2D
+   points ⊕ the coarse rotation (6D, detached) ⊕ vertex coordinates → GCN with two unpoolings
+   (or the per-point ``cnn`` head) → deformation and keypoint offsets, in object diameters;
+5. voting (MeanShift) → Kabsch with depth, EPnP+RANSAC without → [ICP] → ``R_m2c, t_m2c``.
+
+Variants (``cfg.model``): ``refine=false`` → coarse rotation + baseline translation;
+``use_sphere=false`` → the baseline's rotation is the coarse one; ``target=parameter`` →
+graph/baseline direct pose; ``regression=cnn`` → no graph convolution.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from sphpose_cli.config import Config
+from sphpose_cli.errors import SphposeError
+from sphpose_cli.model import instances as I
+from sphpose_cli.model.batched_graph import decode_batched, graph_input, sample_maps_batched
+from sphpose_cli.model.graph import (GraphDecoder, chamfer_distance, fit_pose, fit_pose_pnp, icp,
+                                     params_to_pose, points_in_mask, rot6d_to_R,
+                                     project_keypoints, vote_keypoints)
+from sphpose_cli.model.meta import DatasetMeta
+from sphpose_cli.model.segmentation import SegmentationNet
+from sphpose_cli.model.sphere import build_rotation_head
+
+STAGES = ("segmentation", "spherical", "sampling_matching", "gcn", "voting_fitting")
+
+
+@dataclass
+class Detection:
+    """One detected object: pose, coarse rotation, mask and stage timings.
+
+    obj_id: BOP id; score: mean class probability on the mask (1.0 for oracle masks);
+    R_m2c (3, 3), t_m2c (3,) metres; R_coarse (3, 3) the rotation head's (or baseline's) coarse
+    rotation; mask (H, W) bool; timings: seconds per stage (:data:`STAGES`): ``segmentation``
+    is the image's (shared by its detections), the others are this object's share.
+    """
+
+    obj_id: int
+    score: float
+    R_m2c: np.ndarray
+    t_m2c: np.ndarray
+    R_coarse: np.ndarray
+    mask: np.ndarray
+    timings: dict = field(default_factory=dict)
+
+
+class PoseNet(nn.Module):
+    """Segmentation + rotation head + graph branch, assembled from ``cfg`` for ``meta``'s objects."""
+
+    def __init__(self, cfg: Config, meta: DatasetMeta):
+        super().__init__()
+        self.cfg, self.meta = cfg, meta
+        m, g = cfg.model, cfg.graph
+        self.seg = SegmentationNet(cfg.seg, meta.num_classes)
+        c_crop = cfg.seg.feat_channels + 1
+        self.rot_head = build_rotation_head(cfg.sphere, c_crop) if m.use_sphere else None
+        self.use_graph_stage = m.refine and not (m.regression == "cnn" and m.target == "parameter")
+        need_base = (not m.use_sphere) or (not m.refine) or (m.regression == "cnn" and m.target == "parameter")
+        self.baseline = I.BaselineHead(c_crop, max(32, cfg.seg.feat_channels)) if need_base else None
+        c_sph = (self.rot_head.out_channels if self.rot_head is not None else 0) + (6 if m.coarse_feature else 0)
+        self.c_sph = c_sph
+        taps = self.seg.tap_channels
+        self.decoder = self.point_head = None
+        if self.use_graph_stage and m.regression == "graph":
+            self.decoder = GraphDecoder(g, taps, c_sph)
+        elif self.use_graph_stage:
+            self.point_head = I.PointHead(sum(taps) + c_sph + 3, g.hidden_dim, 3 + 3 * g.num_voted)
+        ids = meta.obj_ids
+        M = m.loss_points
+        self.register_buffer("kp_model", torch.tensor(np.stack([meta.keypoints[i] for i in ids]), dtype=torch.float32))
+        if self.kp_model.shape[1] != g.num_voted:
+            raise SphposeError(f"dataset keypoints have {self.kp_model.shape[1] - 1} FPS points, "
+                               f"graph.num_keypoints is {g.num_keypoints}")
+        pts = [np.asarray(meta.model_points[i])[np.linspace(0, len(meta.model_points[i]) - 1, M).astype(int)]
+               for i in ids]
+        self.register_buffer("loss_pts", torch.tensor(np.stack(pts), dtype=torch.float32))
+        self.register_buffer("diam", torch.tensor([meta.diameters_m[i] for i in ids], dtype=torch.float32))
+        self.register_buffer("sym", torch.tensor(list(meta.symmetric), dtype=torch.bool))
+
+    # ------------------------------------------------------------------ shared object stage
+    def _objects(self, seg_out: dict, objs: list[dict], K: torch.Tensor, depth_np, rng, timer=None) -> dict:
+        """Run steps 1–4 for objects ``objs`` (dicts: b, cls, mask (H, W) bool numpy).
+
+        Returns a dict with per-object tensors ``boxes`` (N, 3), ``R_ray`` (N, 3, 3),
+        ``R_coarse`` (N, 3, 3), optional ``rot_out``, ``base_R``/``base_t``, and lists
+        ``graphs`` / ``heads`` (per object: init (V, 3) m, offsets / kp_offsets in diameters,
+        uv (V, 2), params (9,) or None).
+        """
+        tick = timer or (lambda name: None)
+        m = self.cfg.model
+        feat = seg_out["feat"]
+        H, W = feat.shape[-2:]
+        dev = feat.device
+        b_idx = torch.tensor([o["b"] for o in objs], device=dev)
+        cls = torch.tensor([o["cls"] for o in objs], device=dev)
+        masks_np = [o["mask"] for o in objs]
+        boxes = torch.tensor(I.mask_boxes(masks_np, m.crop_margin), dtype=feat.dtype, device=dev)
+        Kn = K[b_idx].to(feat.dtype)
+        mask_t = torch.from_numpy(np.stack(masks_np)).to(dev, feat.dtype)[:, None]
+        crop = torch.cat([I.crop_maps(feat, b_idx, boxes, m.crop_size),
+                          I.crop_maps(mask_t, torch.arange(len(objs), device=dev), boxes, m.crop_size)], 1)
+        R_ray = I.ray_rotation(boxes[:, :2], Kn)
+        out = {"boxes": boxes, "R_ray": R_ray, "cls": cls, "b": b_idx, "K": Kn}
+        diam = self.diam[cls - 1]
+        if self.rot_head is not None:
+            rot = self.rot_head(crop)
+            out["rot_out"] = rot
+            out["R_coarse"] = R_ray @ rot["R"].to(feat.dtype)
+        if self.baseline is not None:
+            z_ref = torch.tensor([self._z_ref(o, depth_np, float(d), float(bx[2]), float(k[0, 0]))
+                                  for o, d, bx, k in zip(objs, diam.tolist(), boxes, Kn)], device=dev, dtype=feat.dtype)
+            out["base_R"], out["base_t"] = I.baseline_pose(self.baseline(crop), boxes, z_ref, Kn)
+            if self.rot_head is None:
+                out["R_coarse"] = out["base_R"]
+        tick("spherical")
+        if not self.use_graph_stage:
+            return out
+        use_d = depth_np is not None and m.use_depth
+        graphs = [graph_input(o["mask"], K[o["b"]].detach().cpu().double().numpy(),
+                              depth_np[o["b"]] if use_d else None, self.meta.mean_depth_m,
+                              self.cfg.graph, rng, m.sampler) for o in objs]
+        sph = None
+        if self.c_sph:
+            parts = []
+            uv = torch.tensor(np.stack([gr.assigned_uv for gr in graphs]), dtype=feat.dtype, device=dev)
+            if self.rot_head is not None:
+                parts.append(self.rot_head.sample_points(out["rot_out"], I.uv_to_crop(uv, boxes)).to(feat.dtype))
+            if m.coarse_feature:
+                r6 = out["R_coarse"].detach()[:, :, :2].transpose(1, 2).reshape(len(objs), 1, 6)
+                parts.append(r6.expand(-1, uv.shape[1], -1))
+            sph = torch.cat(parts, dim=-1)
+        tick("sampling_matching")
+        taps = seg_out["taps"]
+        if self.decoder is not None:
+            d = decode_batched(self.decoder, taps, b_idx, (H, W), graphs, sph)
+            heads = {"init": d["init"], "off": d["offsets"], "kp": d["kp_offsets"], "uv": d["uv"],
+                     "params": d.get("params"), "centre": d["centre"]}
+        else:
+            xyz = torch.as_tensor(np.stack([gr.vertices_xyz for gr in graphs]), dtype=feat.dtype, device=dev)
+            auv = torch.as_tensor(np.stack([gr.assigned_uv for gr in graphs]), dtype=feat.dtype, device=dev)
+            h = [sample_maps_batched(taps, b_idx, auv, (H, W))] + ([] if sph is None else [sph])
+            y = self.point_head(torch.cat(h + [xyz - xyz.mean(1, keepdim=True)], dim=2))
+            heads = {"init": xyz, "off": y[..., :3], "kp": y[..., 3:].reshape(xyz.shape[0], xyz.shape[1], -1, 3),
+                     "uv": torch.as_tensor(np.stack([gr.vertices_uv for gr in graphs]), dtype=feat.dtype, device=dev),
+                     "params": None, "centre": xyz.mean(1)}
+        out["graphs"], out["heads"] = graphs, heads
+        tick("gcn")
+        return out
+
+    def _z_ref(self, o: dict, depth_np, diam: float, side: float, fx: float) -> float:
+        """Reference depth of the baseline head: median mask depth, else the size prior
+        ``fx · diameter / bbox side`` (metres)."""
+        if depth_np is not None and self.cfg.model.use_depth:
+            d = depth_np[o["b"]][o["mask"]]
+            d = d[d > 0]
+            if len(d):
+                return float(np.median(d))
+        return float(fx * diam / max(side / (1 + 2 * self.cfg.model.crop_margin), 1.0))
+
+    # ------------------------------------------------------------------ training
+    def forward(self, batch: dict) -> dict:
+        """Training losses for a batch in the loader's format (docs/network.md, "Batch").
+
+        Returns scalars ``loss`` (weighted sum), ``loss_seg``, ``loss_sph``, ``loss_cd``,
+        ``loss_kp`` and, when a direct-parameter head is trained, ``loss_param``.
+        """
+        cfg, m, w = self.cfg, self.cfg.model, self.cfg.loss
+        rgb = batch["rgb"]
+        seg_out = self.seg(rgb)
+        loss_seg = F.cross_entropy(seg_out["logits"], batch["label"].to(rgb.device))
+        zero = seg_out["logits"].sum() * 0.0
+        objs = [dict(b=b, cls=int(inst["cls"]), obj_id=int(inst["obj_id"]), mask=_np_mask(inst["mask"]),
+                     R=inst["R_m2c"], t=inst["t_m2c"])
+                for b, lst in enumerate(batch["instances"]) for inst in lst if _np_mask(inst["mask"]).any()]
+        seed = int(torch.randint(0, 2 ** 31 - 1, (1,)).item())
+        rng = np.random.default_rng(seed)
+        if m.max_train_instances and len(objs) > m.max_train_instances:
+            keep = np.sort(rng.choice(len(objs), m.max_train_instances, replace=False))
+            objs = [objs[i] for i in keep]
+        losses = {"loss_seg": loss_seg, "loss_sph": zero, "loss_cd": zero, "loss_kp": zero}
+        has_param = self.baseline is not None or (self.decoder is not None and self.decoder.param_head is not None)
+        if has_param:
+            losses["loss_param"] = zero
+        if objs:
+            depth = batch.get("depth")
+            depth_np = None if depth is None else depth[:, 0].detach().cpu().numpy()
+            out = self._objects(seg_out, objs, batch["K"].to(rgb.device), depth_np, rng)
+            losses.update(self._object_losses(out, objs, batch["K"], rng))
+        total = w.w_seg * losses["loss_seg"] + w.w_sph * losses["loss_sph"] + w.w_cd * losses["loss_cd"] \
+            + w.w_kp * losses["loss_kp"] + (w.w_param * losses["loss_param"] if has_param else 0.0)
+        return {"loss": total, **losses}
+
+    def _object_losses(self, out: dict, objs: list[dict], K: torch.Tensor, rng) -> dict:
+        m = self.cfg.model
+        dev, dt = out["boxes"].device, out["boxes"].dtype
+        R_gt = torch.stack([torch.as_tensor(o["R"]) for o in objs]).to(dev, dt)
+        t_gt = torch.stack([torch.as_tensor(o["t"]) for o in objs]).to(dev, dt)
+        ci = out["cls"] - 1
+        diam, sym, pts = self.diam[ci], self.sym[ci], self.loss_pts[ci]
+        res = {}
+        if self.rot_head is not None:
+            R_allo = out["R_ray"].transpose(1, 2) @ R_gt
+            res["loss_sph"] = self.rot_head.loss(out["rot_out"], R_allo)
+        params = []
+        if self.baseline is not None:
+            params.append(I.pose_point_loss(out["base_R"], out["base_t"], R_gt, t_gt, pts, sym, diam))
+        if "heads" in out:
+            h = out["heads"]
+            verts = h["init"] + h["off"] * diam[:, None, None]
+            cd = []
+            for i, o in enumerate(objs):
+                tgt = self.meta.visible_points(o["obj_id"], _np(R_gt[i]), _np(t_gt[i]), _np(out["K"][i]),
+                                               m.chamfer_points, rng)
+                cd.append(chamfer_distance(verts[i], torch.as_tensor(tgt, device=dev, dtype=dt)) / diam[i])
+            res["loss_cd"] = torch.stack(cd).mean()
+            kp_cam = self.kp_model[ci] @ R_gt.transpose(1, 2) + t_gt[:, None]                # (N, K+1, 3)
+            kt = ((kp_cam[:, None] - verts.detach()[:, :, None]) / diam[:, None, None, None])
+            lab = np.stack([points_in_mask(uv, o["mask"]) for uv, o in zip(_np(h["uv"]), objs)])
+            res["loss_kp"] = I.kp_l1_batched(h["kp"], kt.clamp(-m.kp_clamp, m.kp_clamp),
+                                             torch.as_tensor(lab, device=dev))
+            if h["params"] is not None:
+                Rp = rot6d_to_R(h["params"][:, :6])
+                tp = h["centre"] + h["params"][:, 6:9]
+                params.append(I.pose_point_loss(Rp, tp, R_gt, t_gt, pts, sym, diam))
+        if params:
+            res["loss_param"] = torch.stack(params).mean()
+        return res
+
+    # ------------------------------------------------------------------ inference
+    @torch.no_grad()
+    def predict(self, rgb: torch.Tensor, depth: torch.Tensor | None, K: torch.Tensor,
+                gt_instances: list | None = None) -> list[list[Detection]]:
+        """Poses of the objects in a batch of images.
+
+        Args:
+            rgb: (B, 3, H, W) float in [0, 1]; depth: (B, 1, H, W) metres (0 invalid) or None
+                (RGB-only path: plane initialisation and PnP); K: (B, 3, 3) pixels.
+            gt_instances: the loader's ``instances`` (list per image of dicts with obj_id, cls,
+                mask); used only when ``cfg.model.oracle_masks``.
+        Returns:
+            per image, a list of :class:`Detection` (order: objects' class index).
+        """
+        was_training = self.training
+        self.eval()
+        try:
+            return self._predict(rgb, depth, K, gt_instances)
+        finally:
+            self.train(was_training)
+
+    def _predict(self, rgb, depth, K, gt_instances):
+        cfg, m = self.cfg, self.cfg.model
+        t0 = time.perf_counter()
+        seg_out = self.seg(rgb)
+        if m.oracle_masks and gt_instances is not None:
+            per_img = [[(int(d["cls"]), _np_mask(d["mask"]), 1.0) for d in lst if _np_mask(d["mask"]).any()]
+                       for lst in gt_instances]
+        else:
+            per_img = I.masks_from_logits(seg_out["logits"], m.min_mask_px)
+        t_seg = time.perf_counter() - t0
+        objs = [dict(b=b, cls=c, mask=mk, score=s) for b, lst in enumerate(per_img) for c, mk, s in lst]
+        results: list[list[Detection]] = [[] for _ in range(rgb.shape[0])]
+        if not objs:
+            return results
+        use_d = depth is not None and m.use_depth
+        depth_np = depth[:, 0].cpu().numpy() if use_d else None
+        times = dict.fromkeys(STAGES[1:], 0.0)
+        last = [time.perf_counter()]
+
+        def tick(name):
+            now = time.perf_counter()
+            times[name] += now - last[0]
+            last[0] = now
+
+        out = self._objects(seg_out, objs, K, depth_np, np.random.default_rng(cfg.graph.eval_seed), tick)
+        K_np = K.detach().cpu().double().numpy()
+        for i, o in enumerate(objs):
+            R, t = self._final_pose(out, i, o, K_np[o["b"]], depth_np)
+            o["R"], o["t"] = R, t
+        tick("voting_fitting")
+        n = len(objs)
+        for i, o in enumerate(objs):
+            timing = {"segmentation": t_seg, **{k: v / n for k, v in times.items()}}
+            results[o["b"]].append(Detection(obj_id=self.meta.obj_of(o["cls"]), score=float(o["score"]),
+                                             R_m2c=o["R"], t_m2c=o["t"],
+                                             R_coarse=_np(out["R_coarse"][i]), mask=o["mask"], timings=timing))
+        return results
+
+    def _final_pose(self, out: dict, i: int, o: dict, K: np.ndarray, depth_np) -> tuple[np.ndarray, np.ndarray]:
+        m, g = self.cfg.model, self.cfg.graph
+        ci = o["cls"] - 1
+        if not m.refine:
+            return _np(out["R_coarse"][i]), _np(out["base_t"][i])
+        if "heads" not in out:                       # cnn × parameter: the baseline is the pose
+            return _np(out["base_R"][i]), _np(out["base_t"][i])
+        h = {k: (None if v is None else v[i]) for k, v in out["heads"].items()}
+        if m.target == "parameter":
+            R, t = params_to_pose(h["params"], h["centre"])
+            return _np(R), _np(t)
+        d = float(self.diam[ci])
+        verts = (h["init"] + h["off"] * d).cpu().double().numpy()
+        kp_off = h["kp"].cpu().double().numpy() * d
+        voters = points_in_mask(h["uv"].cpu().double().numpy(), o["mask"])
+        kp_cam = vote_keypoints(verts, kp_off, g, voters, np.random.default_rng(g.eval_seed))
+        kp_model = self.kp_model[ci].cpu().double().numpy()
+        try:
+            if depth_np is not None:
+                R, t = fit_pose(kp_model, kp_cam, inlier_m=g.fit_inlier_m)
+            else:
+                R, t = fit_pose_pnp(kp_model, project_keypoints(kp_cam, K), K, g.pnp_reproj_px)
+        except SphposeError:                         # PnP found no consensus: keep the coarse R
+            R, t = _np(out["R_coarse"][i]).astype(np.float64), kp_cam[-1]
+        if m.icp and depth_np is not None:
+            from sphpose_cli.geometry.camera import depth_to_points
+
+            dst, _ = depth_to_points(depth_np[o["b"]], K, o["mask"])
+            if len(dst) >= 10:
+                R, t = icp(self.meta.model_points[self.meta.obj_of(o["cls"])], dst, R, t,
+                           g.icp_max_corr_m, g.icp_max_iter)
+        return np.asarray(R, np.float64), np.asarray(t, np.float64)
+
+
+def _np(x: torch.Tensor) -> np.ndarray:
+    return x.detach().cpu().double().numpy()
+
+
+def _np_mask(mask) -> np.ndarray:
+    return mask.detach().cpu().numpy().astype(bool) if isinstance(mask, torch.Tensor) else np.asarray(mask, bool)
+
+
+def build_model(cfg: Config, meta: DatasetMeta) -> PoseNet:
+    """The network of ``cfg`` for the objects of ``meta`` (sets ``cfg.data.image_size``)."""
+    if cfg.data.image_size is None:
+        cfg.data.image_size = tuple(meta.image_size)
+    return PoseNet(cfg, meta)
