@@ -116,3 +116,17 @@ def test_ply_linemod_style_ascii(tmp_path):
     ply = read_ply(p)
     np.testing.assert_allclose(ply.vertices[0], [1.5, 2, 3])
     assert ply.faces.tolist() == [[0, 1, 2]] and ply.colors[1].tolist() == [0, 255, 0]
+
+
+def test_atomic_write_mode_follows_umask(tmp_path):
+    import os
+
+    from sphpose_cli.utils.atomic import write_text
+
+    old = os.umask(0o022)
+    try:
+        write_text(tmp_path / "a.json", "{}")
+    finally:
+        os.umask(old)
+    # the mode is fixed at import from the process umask; it must not be mkstemp's 0600
+    assert (tmp_path / "a.json").stat().st_mode & 0o044

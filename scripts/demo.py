@@ -1,0 +1,132 @@
+"""`make demo`: render the mini synthetic set, train, infer, score, draw one overlay.
+
+Each step prints its command and wall time and is skipped when its output is already there, so a
+killed demo continues where it stopped (rendering and training resume; inference and scoring
+are redone only when their inputs are newer). Run with ``.venv/bin/python scripts/demo.py``;
+``--fresh`` starts over (deletes runs/demo and results/demo, keeps the dataset).
+``--epochs N`` is a quick look with fewer epochs, into runs/demo-quick and results/demo-quick
+(so that it never passes for the real demo's run).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "datasets" / "synthetic-mini"
+QUICK_EPOCHS = int(sys.argv[sys.argv.index("--epochs") + 1]) if "--epochs" in sys.argv else None
+_SUFFIX = "demo-quick" if QUICK_EPOCHS else "demo"
+RUN = ROOT / "runs" / _SUFFIX
+RES = ROOT / "results" / _SUFFIX
+PREDS = RES / "predictions.csv"
+SPHPOSE = [sys.executable, "-m", "sphpose_cli"]
+
+
+def sh(args: list[str]) -> None:
+    """Run ``sphpose ARGS`` from the repo root; a failure stops the demo with its exit code."""
+    print("  $ sphpose " + " ".join(str(a) for a in args), flush=True)
+    rc = subprocess.call(SPHPOSE + [str(a) for a in args], cwd=ROOT)
+    if rc != 0:
+        print(f"demo: step failed (exit {rc}); rerun `make demo` to continue", flush=True)
+        sys.exit(rc)
+
+
+def newer(a: Path, b: Path) -> bool:
+    """``a`` exists and is at least as new as ``b``."""
+    return a.is_file() and b.exists() and a.stat().st_mtime >= b.stat().st_mtime
+
+
+def training_done() -> bool:
+    """The run's metrics.jsonl has its last epoch's record."""
+    cfg, metrics = RUN / "config.json", RUN / "metrics.jsonl"
+    if not (cfg.is_file() and metrics.is_file()):
+        return False
+    epochs = json.loads(cfg.read_text())["train"]["epochs"]
+    for line in metrics.read_text().splitlines():
+        try:
+            r = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if r.get("event") == "epoch" and r.get("epoch") == epochs:
+            return True
+    return False
+
+
+def first_test_frame() -> tuple[Path, Path, str, float]:
+    """(rgb, depth, "fx,fy,cx,cy", depth_scale) of the first test image."""
+    scene = sorted(p for p in (DATA / "test").iterdir() if p.is_dir())[0]
+    cams = json.loads((scene / "scene_camera.json").read_text())
+    im = sorted(cams, key=int)[0]
+    K, s = cams[im]["cam_K"], cams[im].get("depth_scale", 1.0)
+    rgb = next(p for p in (scene / "rgb").glob(f"{int(im):06d}.*"))
+    return rgb, scene / "depth" / f"{int(im):06d}.png", f"{K[0]},{K[4]},{K[2]},{K[5]}", float(s)
+
+
+def steps():
+    def prepare():
+        if (DATA / "dataset.json").is_file():
+            return "skipped (datasets/synthetic-mini is complete)"
+        sh(["prepare", "synthetic", "--profile", "mini", "--out", DATA])
+
+    def train():
+        if training_done():
+            return f"skipped ({RUN.relative_to(ROOT)} is trained)"
+        sh(["train", "--data", DATA, "--out", RUN, "--profile", "mini", "--resume"]
+           + (["--epochs", QUICK_EPOCHS] if QUICK_EPOCHS else []))
+
+    def infer():
+        ck = RUN / "checkpoints" / "best.pt"
+        if newer(PREDS, ck):
+            return "skipped (predictions are newer than the checkpoint)"
+        sh(["infer", "--run", RUN, "--data", DATA, "--split", "test", "--out", PREDS])
+
+    def evaluate():
+        if newer(RES / "table_ycb.csv", PREDS):
+            return "skipped (table is newer than the predictions)"
+        sh(["eval", "--data", DATA, "--predictions", PREDS, "--split", "test", "--table", "ycb", "--out", RES,
+            "--name", "sphpose mini (demo)"])
+
+    def overlay():
+        out = RES / "overlay.png"
+        if newer(out, RUN / "checkpoints" / "best.pt"):
+            return "skipped (overlay is newer than the checkpoint)"
+        rgb, depth, K, scale = first_test_frame()
+        frame_dir = RES / "frame"
+        sh(["infer", "--run", RUN, "--rgb", rgb, "--depth", depth, "--depth-scale", scale, "--K", K,
+            "--out", frame_dir])
+        shutil.copyfile(frame_dir / "overlay.png", out)
+
+    return [("render the mini synthetic dataset", prepare), ("train the mini profile", train),
+            ("infer the test split", infer), ("score it (YCB-Video table)", evaluate),
+            ("draw one overlay", overlay)]
+
+
+def main() -> int:
+    if "--fresh" in sys.argv:
+        shutil.rmtree(RUN, ignore_errors=True)
+        shutil.rmtree(RES, ignore_errors=True)
+    RES.mkdir(parents=True, exist_ok=True)
+    t_all = time.perf_counter()
+    timings = []
+    for i, (name, fn) in enumerate(steps(), 1):
+        print(f"[{i}/5] {name}", flush=True)
+        t0 = time.perf_counter()
+        note = fn()
+        dt = time.perf_counter() - t0
+        timings.append((name, dt, note))
+        print(f"      {note or 'done'} — {dt:.0f} s", flush=True)
+    md = RES / "table_ycb.md"
+    print()
+    print(md.read_text() if md.is_file() else (RES / "table_ycb.csv").read_text())
+    print("step times: " + "; ".join(f"{n}: {dt:.0f} s" for n, dt, _ in timings))
+    print(f"demo done in {time.perf_counter() - t_all:.0f} s — {RES.relative_to(ROOT)}/ (table_ycb.*, plots, overlay.png)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Training and inference engine (issue #7): train loop, checkpoints, DDP, inference."""

@@ -1,0 +1,380 @@
+"""`sphpose train`: the training loop (single process or DDP), checkpoints, resume, validation.
+
+:func:`run_train` is the library entry point; the CLI (``cli/train_cmd.py``) parses options into
+:class:`TrainOptions` and shows progress from the events passed to ``callback``::
+
+    {"event": "start", "total_steps", "global_step", "epochs", "steps_per_epoch", "world_size"}
+    {"event": "step", "epoch", "global_step", "loss", "loss_*", "lr", "images_per_s"}
+    {"event": "epoch", "epoch", "global_step", "loss", "val_add_s_auc", "val_adds_auc"}
+
+Bit-for-bit resume: the data order and augmentations are functions of (seed, epoch, index)
+(:class:`~sphpose_cli.data.loader.EpochSampler`); the model's randomness comes from the global
+RNGs, whose states (per rank) are saved with the optimizer, scheduler, AMP scaler and position.
+A first Ctrl-C (SIGINT) finishes the running step, saves ``latest.pt`` and returns "interrupted".
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+
+from sphpose_cli.data.bop import BopDataset
+from sphpose_cli.data.loader import EpochSampler, PoseDataset, make_loader
+from sphpose_cli.engine import distributed as D
+from sphpose_cli.engine.checkpoint import (check_compatible, dataset_signature, load_checkpoint, rng_state,
+                                           save_checkpoint, set_rng_state)
+from sphpose_cli.engine.logging import MetricsLog, plot_loss_curve
+from sphpose_cli.engine.runconfig import (RESUMABLE_KEYS, Factory, batch_size_of, default_factory, diff_configs,
+                                          workers_of)
+from sphpose_cli.engine.validate import train_val_frames, validate
+from sphpose_cli.errors import SphposeError
+from sphpose_cli.utils.atomic import write_json
+
+
+@dataclass
+class TrainOptions:
+    """Options of ``sphpose train`` (see its --help). ``stop_after_steps`` stops (and saves) once
+    that many steps are done in total — the hidden ``--stop-after-steps`` used by tests."""
+
+    data: Path
+    out: Path
+    profile: str = "mini"
+    config_file: Path | None = None
+    overrides: Sequence[str] = ()
+    epochs: int | None = None
+    device: str = "cpu"
+    seed: int | None = None
+    resume: bool = False
+    backbone_weights: Path | None = None
+    workers: int | None = None
+    stop_after_steps: int | None = None
+    validate: bool = True
+
+
+@dataclass
+class TrainResult:
+    status: str  # "finished" | "interrupted" | "stopped"
+    global_step: int
+    epoch: int
+    run_dir: Path
+    best_metric: float | None = None
+    history: list = field(default_factory=list)
+
+
+def lr_factor(step: int, total: int, warmup: int, schedule: str = "cosine") -> float:
+    """Learning-rate multiplier: linear warm-up over ``warmup`` steps, then cosine to 5 %
+    (``schedule="cosine"``) or 1 (``"constant"``).
+
+    ``lr_factor(0) = 1/warmup``, ``lr_factor(warmup - 1) = 1``, ``lr_factor(total) = 0.05``.
+    """
+    if warmup > 0 and step < warmup:
+        return (step + 1) / warmup
+    if schedule == "constant":
+        return 1.0
+    span = max(total - warmup, 1)
+    p = min(max(step - warmup, 0) / span, 1.0)
+    return 0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * p))
+
+
+def resolve_config(opts: TrainOptions, fx: Factory):
+    """The config tree from the profile, ``--config`` file, ``--set`` overrides, --epochs/--seed."""
+    overrides = list(opts.overrides)
+    if opts.epochs is not None:
+        overrides.append(f"train.epochs={opts.epochs}")
+    if opts.seed is not None:
+        overrides.append(f"train.seed={opts.seed}")
+    return fx.load_config(opts.profile, opts.config_file, overrides)
+
+
+class _StopFlag:
+    """Set by SIGINT (first Ctrl-C); a second Ctrl-C raises KeyboardInterrupt at once."""
+
+    def __init__(self):
+        self.set = False
+        self._old = None
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def _handler(self, signum, frame):
+        if self.set:
+            raise KeyboardInterrupt
+        self.set = True
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+
+def _to_device(batch: dict, device: torch.device) -> dict:
+    if device.type == "cpu":
+        return batch
+    out = {k: (v.to(device, non_blocking=True) if torch.is_tensor(v) else v) for k, v in batch.items()}
+    out["instances"] = [[{k: (v.to(device) if torch.is_tensor(v) else v) for k, v in inst.items()}
+                         for inst in insts] for insts in batch["instances"]]
+    return out
+
+
+def run_train(opts: TrainOptions, callback: Callable[[dict], None] | None = None,
+              factory: Factory | None = None) -> TrainResult:
+    """Train a model into ``opts.out`` (see the module docstring for files and events)."""
+    fx = factory or default_factory()
+    info = D.init_distributed(opts.device)
+    try:
+        return _Trainer(opts, fx, info, callback or (lambda ev: None)).run()
+    finally:
+        D.shutdown(info)
+
+
+class _Trainer:
+    def __init__(self, opts: TrainOptions, fx: Factory, info: D.DistInfo, callback):
+        self.opts, self.fx, self.info, self.cb = opts, fx, info, callback
+        self.out = Path(opts.out)
+        self.ckpt_dir = self.out / "checkpoints"
+        if opts.device.startswith("cuda") and not torch.cuda.is_available():
+            raise SphposeError("--device cuda: no CUDA GPU is available here (use --device cpu)")
+        self.device = D.device_for(opts.device, info)
+
+    # ---- setup
+    def _setup(self) -> dict | None:
+        opts, fx = self.opts, self.fx
+        self.ds = BopDataset(opts.data)
+        cfg = resolve_config(opts, fx)
+        latest = self.ckpt_dir / "latest.pt"
+        ck = None
+        if latest.is_file() and not opts.resume:
+            raise SphposeError(f"{self.out}: already holds a run (checkpoints/latest.pt); "
+                               "pass --resume to continue it or choose another --out")
+        if opts.resume and latest.is_file():
+            ck = load_checkpoint(latest)
+            check_compatible(ck, latest, profile=cfg.profile)
+            changed = [k for k in diff_configs(ck["config"], fx.config_to_dict(cfg)) if k not in RESUMABLE_KEYS]
+            if changed:
+                raise SphposeError(f"{latest}: --resume with a different config ({', '.join(changed[:4])}); "
+                                   "resume with the run's options or train into another --out")
+            self.meta = fx.meta_from_dict(ck["meta"])
+            check_compatible(ck, latest, signature=dataset_signature(self.ds))
+        else:
+            self.meta = fx.make_meta(self.ds, cfg)
+        self.cfg = cfg
+        return ck
+
+    def _build(self, ck: dict | None) -> None:
+        cfg, info = self.cfg, self.info
+        seed = int(cfg.train.seed)
+        torch.manual_seed(seed)  # same initial weights on every rank
+        model = self.fx.build_model(cfg, self.meta)
+        if self.opts.backbone_weights is not None and ck is None:
+            from sphpose_cli.model.segmentation import load_backbone_weights
+
+            load_backbone_weights(model, self.opts.backbone_weights)
+        model.to(self.device)
+        self.model = model
+        ids = [self.device.index] if self.device.type == "cuda" else None
+        self.ddp = (torch.nn.parallel.DistributedDataParallel(model, device_ids=ids, find_unused_parameters=True)
+                    if info.enabled else model)
+        self.opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=float(cfg.train.lr),
+                                     weight_decay=float(getattr(cfg.train, "weight_decay", 0.0)))
+        train_frames, self.val_frames = train_val_frames(self.ds, cfg)
+        self.train_set = PoseDataset(self.ds, [], self.meta, cfg, train=True, frames=train_frames)
+        self.sampler = EpochSampler(len(self.train_set), seed, True, info.rank, info.world_size)
+        self.bs = batch_size_of(cfg)
+        self.steps_per_epoch = math.ceil(self.sampler.per_rank() / self.bs)
+        self.epochs = int(cfg.train.epochs)
+        total = self.epochs * self.steps_per_epoch
+        warmup = min(int(getattr(cfg.train, "warmup_steps", 0) or max(total // 20, 1)), total)
+        schedule = str(getattr(cfg.train, "scheduler", "cosine"))
+        if schedule not in ("cosine", "constant"):
+            raise SphposeError(f"train.scheduler must be cosine or constant, got {schedule!r}")
+        self.sched = torch.optim.lr_scheduler.LambdaLR(self.opt, lambda s: lr_factor(s, total, warmup, schedule))
+        self.use_amp = bool(getattr(cfg.train, "amp", False)) and self.device.type == "cuda"
+        self.scaler = torch.amp.GradScaler("cuda", enabled=self.use_amp)
+        self.epoch, self.epoch_step, self.global_step, self.best = 0, 0, 0, None
+        self.sums, self.count = {}, 0  # running loss sums of the current epoch (for its means)
+        if ck is not None:
+            model.load_state_dict(ck["model"])
+            self.opt.load_state_dict(ck["optimizer"])
+            self.sched.load_state_dict(ck["scheduler"])
+            if ck.get("scaler") and self.use_amp:
+                self.scaler.load_state_dict(ck["scaler"])
+            self.epoch, self.epoch_step, self.global_step = ck["epoch"], ck["epoch_step"], ck["global_step"]
+            self.best = ck.get("best_metric")
+            self.sums, self.count = dict(ck.get("epoch_sums", {})), int(ck.get("epoch_count", 0))
+            rngs = ck["rng"]
+            set_rng_state(rngs[info.rank] if len(rngs) == info.world_size else rngs[0])
+        else:
+            torch.manual_seed(seed + info.rank)
+            np.random.seed(seed + info.rank)
+            random.seed(seed + info.rank)
+        self.log = MetricsLog(self.out / "metrics.jsonl", enabled=info.is_main)
+        if ck is not None:
+            self.log.truncate_to(self.global_step)
+        elif info.is_main and self.log.path.exists():
+            self.log.path.unlink()
+
+    def _write_config(self) -> None:
+        if not self.info.is_main:
+            return
+        from sphpose_cli import __version__
+
+        d = self.fx.config_to_dict(self.cfg)
+        d.update(world_size=self.info.world_size, config_hash=self.fx.config_hash(self.cfg),
+                 sphpose_version=__version__)
+        write_json(self.out / "config.json", d)
+        write_json(self.out / "run.json", {
+            "data": str(Path(self.opts.data).resolve()), "device": self.opts.device,
+            "world_size": self.info.world_size, "dataset": dataset_signature(self.ds),
+            "train_frames": len(self.train_set), "val_frames": len(self.val_frames),
+            "resumed_at_step": self.global_step})
+
+    # ---- checkpoints
+    def _state(self, rng: list, epoch: int, epoch_step: int, global_step: int) -> dict:
+        return {"model": self.model.state_dict(), "optimizer": self.opt.state_dict(),
+                "scheduler": self.sched.state_dict(), "scaler": self.scaler.state_dict() if self.use_amp else None,
+                "epoch": epoch, "epoch_step": epoch_step, "global_step": global_step, "rng": rng,
+                "config": self.fx.config_to_dict(self.cfg), "meta": self.meta.to_dict(),
+                "profile": self.cfg.profile, "dataset": dataset_signature(self.ds),
+                "best_metric": self.best, "world_size": self.info.world_size,
+                "epoch_sums": dict(self.sums), "epoch_count": self.count}
+
+    def _save(self, epoch: int, epoch_step: int, global_step: int, rng_now: dict | None = None,
+              best: bool = False) -> None:
+        rng = D.gather_objects(rng_now or rng_state(), self.info)
+        if self.info.is_main:
+            state = self._state(rng, epoch, epoch_step, global_step)
+            save_checkpoint(self.ckpt_dir / "latest.pt", state)
+            if best:
+                save_checkpoint(self.ckpt_dir / "best.pt", state)
+        D.barrier(self.info)
+
+    # ---- the loop
+    def run(self) -> TrainResult:
+        ck = self._setup()
+        self._build(ck)
+        self._write_config()
+        self.cb({"event": "start", "total_steps": self.epochs * self.steps_per_epoch,
+                 "global_step": self.global_step, "epochs": self.epochs,
+                 "steps_per_epoch": self.steps_per_epoch, "world_size": self.info.world_size})
+        status = "finished"
+        with _StopFlag() as flag:
+            while self.epoch < self.epochs:
+                status = self._epoch(flag)
+                if status != "epoch_done":
+                    break
+                status = "finished"
+        return TrainResult(status, self.global_step, self.epoch, self.out, self.best)
+
+    def _should_stop(self, flag: _StopFlag) -> bool:
+        stop = flag.set or (self.opts.stop_after_steps is not None
+                            and self.global_step >= self.opts.stop_after_steps)
+        if self.info.enabled:  # every rank must stop at the same step
+            t = torch.tensor([1.0 if stop else 0.0])
+            torch.distributed.all_reduce(t, op=torch.distributed.ReduceOp.MAX)
+            stop = bool(t.item())
+        return stop
+
+    def _epoch(self, flag: _StopFlag) -> str:
+        e, k0 = self.epoch, self.epoch_step
+        self.sampler.set_epoch(e, skip=k0 * self.bs)
+        loader = make_loader(self.train_set, self.sampler, self.bs, workers_of(self.cfg, self.opts.workers))
+        self.ddp.train()
+        if k0 == 0:
+            self.sums, self.count = {}, 0
+        k = k0
+        t_last = time.perf_counter()
+        log_every = max(int(getattr(self.cfg.train, "log_every", 10) or 10), 1)
+        it = iter(loader)
+        while True:
+            rng_before, updating = rng_state(), False
+            try:
+                batch = next(it, None)
+                if batch is None:
+                    break
+                batch = _to_device(batch, self.device)
+                with torch.autocast(self.device.type, dtype=torch.float16, enabled=self.use_amp):
+                    out = self.ddp(batch)
+                loss = out["loss"]
+                self.opt.zero_grad(set_to_none=True)
+                finite = bool(torch.isfinite(loss.detach()))
+                if self.info.enabled:
+                    t = torch.tensor([0.0 if finite else 1.0])
+                    torch.distributed.all_reduce(t)
+                    finite = t.item() == 0
+                if finite and loss.requires_grad:
+                    self.scaler.scale(loss).backward()
+                    clip = float(getattr(self.cfg.train, "grad_clip", 0.0) or 0.0)
+                    self.scaler.unscale_(self.opt)
+                    if clip > 0:
+                        torch.nn.utils.clip_grad_norm_(self.model.parameters(), clip)
+                    updating = True
+                    self.scaler.step(self.opt)
+                    self.scaler.update()
+                updating = True
+                self.sched.step()
+                updating = False
+            except KeyboardInterrupt:
+                if not updating:  # nothing of this step was applied: save the position before it
+                    self._save(e, k, self.global_step, rng_now=rng_before)
+                self.epoch, self.epoch_step = e, k
+                return "interrupted"
+            k += 1
+            self.global_step += 1
+            now = time.perf_counter()
+            scal = {n: float(v.detach()) for n, v in out.items() if n.startswith("loss") and torch.is_tensor(v)}
+            scal = D.mean_over_ranks(scal, self.info)
+            for n, v in scal.items():
+                self.sums[n] = self.sums.get(n, 0.0) + v
+            self.count += 1
+            ev = {"event": "step", "epoch": e, "epoch_step": k, "global_step": self.global_step, **scal,
+                  "lr": self.opt.param_groups[0]["lr"], "finite": finite,
+                  "images_per_s": len(batch["frame"]) * self.info.world_size / max(now - t_last, 1e-9),
+                  "world_size": self.info.world_size}
+            t_last = now
+            if self.global_step % log_every == 0 or k == self.steps_per_epoch:
+                self.log.write(ev)
+            try:
+                self.cb(ev)
+            except KeyboardInterrupt:
+                self._save(e, k, self.global_step)
+                self.epoch, self.epoch_step = e, k
+                return "interrupted"
+            if self._should_stop(flag):
+                self._save(e, k, self.global_step)
+                self.epoch, self.epoch_step = e, k
+                return "interrupted" if flag.set else "stopped"
+        return self._end_epoch(e)
+
+    def _end_epoch(self, e: int) -> str:
+        means = {n: v / max(self.count, 1) for n, v in self.sums.items()}
+        val_every = int(getattr(self.cfg.train, "val_every", 1) or 0)
+        last = e + 1 == self.epochs
+        metrics = {}
+        if self.opts.validate and self.val_frames and val_every > 0 and ((e + 1) % val_every == 0 or last):
+            if self.info.is_main:
+                metrics = validate(self.model, self.ds, self.val_frames, self.meta, self.cfg, self.device,
+                                   self.out / "val" / f"epoch_{e + 1:03d}")
+            metrics = D.broadcast_object(metrics, self.info)
+        score = metrics.get("val_add_s_auc")  # best by ALL ADD(-S) AUC
+        is_best = score is not None and (self.best is None or score > self.best)
+        if is_best:
+            self.best = score
+        self.epoch, self.epoch_step = e + 1, 0
+        ev = {"event": "epoch", "epoch": e + 1, "global_step": self.global_step, **means, **metrics,
+              "best": is_best, "world_size": self.info.world_size}
+        self.log.write(ev)
+        self._save(e + 1, 0, self.global_step, best=is_best or (self.best is None and last))
+        if self.info.is_main:
+            plot_loss_curve(self.log.path, self.out / "loss_curve.png")
+        self.cb(ev)
+        return "epoch_done"

@@ -1,0 +1,160 @@
+"""The training engine on the stand-in network: outputs, resume bit-for-bit, interrupts, checks."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from sphpose_cli.engine.checkpoint import load_checkpoint
+from sphpose_cli.engine.logging import read_metrics
+from sphpose_cli.engine.train import TrainOptions, lr_factor, run_train
+from sphpose_cli.errors import SphposeError
+
+from .conftest import make_toy_bop
+
+SET = ["train.batch_size=3", "train.log_every=1", "train.warmup_steps=2"]
+
+
+def _opts(data, out, **kw):
+    kw.setdefault("overrides", SET)
+    kw.setdefault("epochs", 3)
+    kw.setdefault("workers", 0)
+    kw.setdefault("validate", False)
+    return TrainOptions(data=data, out=out, profile="mini", seed=5, **kw)
+
+
+def _weights(run_dir):
+    return load_checkpoint(run_dir / "checkpoints" / "latest.pt")["model"]
+
+
+def _same(a, b):
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_lr_factor_warmup_and_cosine():
+    assert lr_factor(0, 100, 10) == pytest.approx(0.1)
+    assert lr_factor(9, 100, 10) == pytest.approx(1.0)
+    assert lr_factor(10, 100, 10) == pytest.approx(1.0)
+    assert lr_factor(55, 100, 10) == pytest.approx(0.05 + 0.95 * 0.5)  # half-way down the cosine
+    assert lr_factor(100, 100, 10) == pytest.approx(0.05)
+    assert lr_factor(3, 100, 10, "constant") == pytest.approx(0.4) and lr_factor(90, 100, 10, "constant") == 1.0
+
+
+def test_outputs_of_a_run(toy_data, tmp_path, factory):
+    events = []
+    res = run_train(_opts(toy_data, tmp_path / "run"), events.append, factory)
+    run = tmp_path / "run"
+    assert res.status == "finished" and res.epoch == 3
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["world_size"] == 1 and cfg["train"]["seed"] == 5 and cfg["train"]["epochs"] == 3
+    assert len(cfg["config_hash"]) == 12
+    info = json.loads((run / "run.json").read_text())
+    assert info["train_frames"] + info["val_frames"] == 10 and info["val_frames"] == 2
+    recs = read_metrics(run / "metrics.jsonl")
+    steps = [r for r in recs if r["event"] == "step"]
+    epochs = [r for r in recs if r["event"] == "epoch"]
+    # 8 training frames, batch 3 → 3 steps per epoch
+    assert [r["global_step"] for r in steps] == list(range(1, 10))
+    assert [r["epoch"] for r in epochs] == [1, 2, 3] and all(r["world_size"] == 1 for r in recs)
+    assert all(r["loss"] > 0 and "loss_seg" in r and r["images_per_s"] > 0 for r in steps)
+    assert (run / "loss_curve.png").stat().st_size > 1000
+    ck = load_checkpoint(run / "checkpoints" / "latest.pt")
+    assert (ck["epoch"], ck["epoch_step"], ck["global_step"]) == (3, 0, 9)
+    assert (run / "checkpoints" / "best.pt").is_file()
+    assert [e["event"] for e in events][:2] == ["start", "step"] and events[0]["total_steps"] == 9
+    # the learning rate followed the schedule: warm-up 2 steps then cosine down to 5 %
+    assert steps[0]["lr"] == pytest.approx(2e-3 * lr_factor(1, 9, 2))
+
+
+@pytest.mark.parametrize("kill_at", [3, 4])  # an epoch boundary, and mid-epoch
+def test_resume_is_bit_for_bit(toy_data, tmp_path, factory, kill_at):
+    run_train(_opts(toy_data, tmp_path / "straight"), None, factory)
+
+    def killer(ev):
+        if ev["event"] == "step" and ev["global_step"] == kill_at:
+            raise KeyboardInterrupt
+
+    res = run_train(_opts(toy_data, tmp_path / "killed"), killer, factory)
+    assert res.status == "interrupted" and res.global_step == kill_at
+    ck = load_checkpoint(tmp_path / "killed" / "checkpoints" / "latest.pt")
+    assert ck["global_step"] == kill_at and ck["epoch_step"] == (kill_at - 1) % 3 + 1  # epoch end not yet run
+    assert not _same(ck["model"], _weights(tmp_path / "straight"))
+    res = run_train(_opts(toy_data, tmp_path / "killed", resume=True), None, factory)
+    assert res.status == "finished" and res.global_step == 9
+    assert _same(_weights(tmp_path / "straight"), _weights(tmp_path / "killed"))
+    a = load_checkpoint(tmp_path / "straight" / "checkpoints" / "latest.pt")
+    b = load_checkpoint(tmp_path / "killed" / "checkpoints" / "latest.pt")
+    assert a["optimizer"]["state"][0]["exp_avg"].equal(b["optimizer"]["state"][0]["exp_avg"])
+    # metrics: the resumed log has each step once, with the same losses as the straight run
+    la = [r for r in read_metrics(tmp_path / "straight" / "metrics.jsonl") if r["event"] == "step"]
+    lb = [r for r in read_metrics(tmp_path / "killed" / "metrics.jsonl") if r["event"] == "step"]
+    assert [r["global_step"] for r in lb] == list(range(1, 10))
+    assert [r["loss"] for r in la] == [r["loss"] for r in lb]
+
+
+def test_stop_after_steps_then_resume_with_workers(toy_data, tmp_path, factory):
+    run_train(_opts(toy_data, tmp_path / "a", epochs=2, workers=2), None, factory)
+    res = run_train(_opts(toy_data, tmp_path / "b", epochs=2, workers=2, stop_after_steps=2), None, factory)
+    assert res.status == "stopped" and res.global_step == 2
+    run_train(_opts(toy_data, tmp_path / "b", epochs=2, workers=1, resume=True), None, factory)
+    assert _same(_weights(tmp_path / "a"), _weights(tmp_path / "b"))
+
+
+def test_refuses_existing_run_and_changed_config(toy_data, tmp_path, factory):
+    run_train(_opts(toy_data, tmp_path / "r", epochs=1), None, factory)
+    with pytest.raises(SphposeError, match="already holds a run"):
+        run_train(_opts(toy_data, tmp_path / "r", epochs=1), None, factory)
+    with pytest.raises(SphposeError, match="different config.*train.lr"):
+        run_train(_opts(toy_data, tmp_path / "r", epochs=1, resume=True, overrides=SET + ["train.lr=0.1"]),
+                  None, factory)
+    with pytest.raises(SphposeError, match="profile 'mini', not 'small'"):
+        o = _opts(toy_data, tmp_path / "r", epochs=1, resume=True)
+        o.profile = "small"
+        run_train(o, None, factory)
+    # more epochs on --resume extends the run
+    res = run_train(_opts(toy_data, tmp_path / "r", epochs=2, resume=True), None, factory)
+    assert res.status == "finished" and res.global_step == 6
+
+
+def test_resume_on_other_objects_is_refused(tmp_path, toy_data, factory):
+    run_train(_opts(toy_data, tmp_path / "r", epochs=1), None, factory)
+    other = make_toy_bop(tmp_path / "other", obj_ids=(1, 3), train_scenes=1, name="other")
+    with pytest.raises(SphposeError, match=r"trained on dataset 'toy' with objects \[1, 2\].*'other'"):
+        run_train(_opts(other, tmp_path / "r", epochs=2, resume=True), None, factory)
+
+
+def test_best_checkpoint_follows_validation(toy_data, tmp_path, factory, monkeypatch):
+    import sphpose_cli.engine.infer as infer
+
+    scores = iter([{"adds_auc": 50.0, "add_s_auc": 30.0}, {"adds_auc": 40.0, "add_s_auc": 20.0},
+                   {"adds_auc": 70.0, "add_s_auc": 45.0}])
+    seen = []
+
+    def fake_score(ds, frames, preds, out_dir):
+        seen.append((len(frames), sum(len(p.detections) for p in preds), out_dir.name))
+        return next(scores)
+
+    monkeypatch.setattr(infer, "score_predictions", fake_score)
+    run_train(_opts(toy_data, tmp_path / "r", validate=True), None, factory)
+    assert [s[2] for s in seen] == ["epoch_001", "epoch_002", "epoch_003"] and seen[0][0] == 2
+    best = load_checkpoint(tmp_path / "r" / "checkpoints" / "best.pt")
+    assert best["epoch"] == 3 and best["best_metric"] == 45.0
+    ep = [r for r in read_metrics(tmp_path / "r" / "metrics.jsonl") if r["event"] == "epoch"]
+    assert [r["best"] for r in ep] == [True, False, True] and ep[1]["val_adds_auc"] == 40.0
+
+
+def test_resume_is_bit_for_bit_on_the_real_network(toy_data, tmp_path):
+    """The same check with PoseNet (segmentation, spherical head, graph): its randomness (dropout,
+    Poisson-disc sampling seeded from the torch RNG) must be restored too."""
+    kw = dict(epochs=2, overrides=["train.batch_size=4", "train.log_every=1"])
+    run_train(_opts(toy_data, tmp_path / "straight", **kw))
+
+    def killer(ev):
+        if ev["event"] == "step" and ev["global_step"] == 3:
+            raise KeyboardInterrupt
+
+    assert run_train(_opts(toy_data, tmp_path / "killed", **kw), killer).status == "interrupted"
+    run_train(_opts(toy_data, tmp_path / "killed", resume=True, **kw))
+    assert _same(_weights(tmp_path / "straight"), _weights(tmp_path / "killed"))
