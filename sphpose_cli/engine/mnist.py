@@ -41,7 +41,7 @@ class MnistConfig:
     s2_channels: int = 16
     so3_channels: int = 32
     act_grid: int = 0  # SO(3) grid of the ReLU (0: 3 lmax)
-    pool_grid: int = 0  # SO(3) grid of the max-pool (0: 2 lmax + 2)
+    pool_grid: int = 0  # SO(3) grid of the max-pool (0: the ReLU's grid)
     coeff_bandwidth: int = 32  # DH b of the fine grid the coefficients are computed on
     flat_bandwidth: int = 16  # the flat CNN sees the (2b x 2b) equirectangular grid
     seed: int = 0
@@ -78,8 +78,8 @@ class SphericalClassifier(nn.Module):
     """S2 conv -> grid ReLU -> SO(3) conv -> max over the SO(3) grid -> BatchNorm -> linear.
 
     Args: L bandwidth; channels; ``act_grid`` / ``pool_grid`` SO(3) grid sizes per Euler angle
-    of the ReLU (default 3L) and of the max-pool (default 2L+2; the max over a coarse grid is
-    approximately invariant, which is all the paper's max-pooling claims).
+    of the ReLU (default 3L) and of the max-pool (default: the ReLU's grid; a max over a grid is
+    only approximately invariant, which is all the paper's max-pooling claims).
     """
 
     def __init__(self, L: int, s2_channels: int, so3_channels: int, act_grid: int = 0, pool_grid: int = 0):
@@ -87,8 +87,7 @@ class SphericalClassifier(nn.Module):
         self.s2 = S2Conv(1, s2_channels, L)
         self.act = SO3Act(L, act_grid or max(3 * L, 2 * L + 2), "relu")
         self.so3 = SO3Conv(s2_channels, so3_channels, L)
-        n = pool_grid or 2 * L + 2
-        self.grid = SO3Fourier(L, n, n, n)
+        self.grid = self.act.grid if not pool_grid else SO3Fourier(L, pool_grid, pool_grid, pool_grid)
         self.bn = nn.BatchNorm1d(so3_channels)
         self.fc = nn.Linear(so3_channels, 10)
 

@@ -1,0 +1,177 @@
+"""Rotation heads behind one interface: the spherical head (paper §3.1) and the MLP ablation.
+
+``build_rotation_head(cfg, in_channels)`` returns a module with
+
+- ``forward(feat (B, C, H, W) float32) -> dict``: ``"R"`` (B, 3, 3) coarse ``R_m2c`` (camera
+  frame), ``"point_feat"`` (what :meth:`sample_points` reads), and for the sphere head
+  ``"coeffs"`` (B, so3_dim) band-limited output, ``"index"`` (B,) argmax cell and ``"logits"``
+  (B, G^3) when ``B * G^3 <= cfg.max_dense_logits`` (else streamed, never materialised);
+- ``loss(out, R_gt (B, 3, 3)) -> scalar``: sphere: the paper's L_s (eq. 9), cross-entropy of
+  the softmax over the grid at the cell nearest to ``R_gt``; mlp: mean squared Frobenius
+  distance ``|R - R_gt|_F^2 = 4 (1 - cos angle)``;
+- ``sample_points(out, uv (B, P, 2) crop coords in [-1, 1]) -> (B, P, out_channels)``;
+- ``out_channels``.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+from torch.nn import functional as Fn
+from torch.utils.checkpoint import checkpoint
+
+from sphpose_cli.model.sphere.config import SphereConfig
+from sphpose_cli.model.sphere.fourier import SO3Fourier
+from sphpose_cli.model.sphere.layers import S2Conv, SO3Act, SO3Conv
+from sphpose_cli.model.sphere.projection import HemisphereProjection, sample_alpha_beta_map, uv_to_sphere
+from sphpose_cli.model.sphere.so3grid import R_to_index, index_to_R, split_index
+
+
+class SphereStack(nn.Module):
+    """One S2 correlation + SO(3) correlations, a grid nonlinearity after each but the last.
+
+    ``forward(f (B, C_in, (L+1)^2)) -> (F (B, C_last, so3_dim), hidden)`` where ``hidden`` is the
+    last nonlinearity's grid values (B, C_hidden, n, n, n) (Euler order alpha, beta, gamma).
+    """
+
+    def __init__(self, c_in: int, s2_channels: int, so3_channels: tuple[int, ...], L: int,
+                 act_grid: int, act: str = "relu"):
+        super().__init__()
+        self.s2 = S2Conv(c_in, s2_channels, L)
+        chans = (s2_channels,) + tuple(so3_channels)
+        self.convs = nn.ModuleList(SO3Conv(a, b, L) for a, b in zip(chans[:-1], chans[1:]))
+        self.acts = nn.ModuleList(SO3Act(L, act_grid, act) for _ in range(len(so3_channels)))
+        self.hidden_channels = chans[-2]
+
+    def forward(self, f: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        F, hidden = self.acts[0](self.s2(f), return_grid=True)
+        for i, conv in enumerate(self.convs):
+            F = conv(F)
+            if i + 1 < len(self.convs):
+                F, hidden = self.acts[i + 1](F, return_grid=True)
+        return F, hidden
+
+
+class SphericalHead(nn.Module):
+    """Hemisphere projection -> :class:`SphereStack` -> correlation on the G^3 rotation grid."""
+
+    def __init__(self, cfg: SphereConfig, in_channels: int):
+        super().__init__()
+        self.cfg, self.G = cfg, cfg.grid
+        self.proj = HemisphereProjection(in_channels, cfg.proj_channels, cfg.lmax, cfg.proj_bandwidth,
+                                         cfg.proj_radius)
+        self.stack = SphereStack(cfg.proj_channels, cfg.s2_channels, cfg.so3_channels, cfg.lmax,
+                                 cfg.act_grid_size, cfg.act)
+        self.out_grid = SO3Fourier(cfg.lmax, self.G, self.G, self.G)
+        self.out_channels = self.stack.hidden_channels
+
+    def forward_coeffs(self, f: torch.Tensor) -> dict:
+        """From S2 coefficients (B, C_p, (L+1)^2) of the hemisphere to the output dict."""
+        F, hidden = self.stack(f)
+        F = F[:, 0]
+        fiber = hidden.amax(dim=-1).transpose(-1, -2)  # max over gamma: (B, C, n_beta, n_alpha)
+        out = {"coeffs": F, "point_feat": torch.cat([fiber, fiber[..., :1]], dim=-1)}
+        B = F.shape[0]
+        if B * self.out_grid.size <= self.cfg.max_dense_logits:
+            out["logits"] = self.out_grid.to_grid(F).reshape(B, -1)
+            out["index"] = out["logits"].detach().argmax(dim=1)
+        else:
+            out["index"] = self._stream_argmax(F.detach())
+        out["R"] = index_to_R(out["index"], self.G).to(F)
+        return out
+
+    def forward(self, feat: torch.Tensor) -> dict:
+        """feat: (B, C_in, H, W) float32 crop features of one object each."""
+        return self.forward_coeffs(self.proj(feat))
+
+    def _chunks(self, B: int) -> list[slice]:
+        per_row = max(1, B * self.G * self.G)
+        step = max(1, min(self.G, self.cfg.max_dense_logits // (4 * per_row)))
+        return [slice(j, min(self.G, j + step)) for j in range(0, self.G, step)]
+
+    def _stream_argmax(self, F: torch.Tensor) -> torch.Tensor:
+        best_v = torch.full((F.shape[0],), -torch.inf, device=F.device)
+        best_i = torch.zeros(F.shape[0], dtype=torch.long, device=F.device)
+        G = self.G
+        with torch.no_grad():
+            for sl in self._chunks(F.shape[0]):
+                v = self.out_grid.to_grid(F, sl)  # (B, G, nb, G)
+                nb = v.shape[-2]
+                m, i = v.reshape(F.shape[0], -1).max(dim=1)
+                idx = ((i // (nb * G)) * G + i // G % nb + sl.start) * G + i % G
+                better = m > best_v
+                best_v, best_i = torch.where(better, m, best_v), torch.where(better, idx, best_i)
+        return best_i
+
+    def log_normaliser(self, F: torch.Tensor) -> torch.Tensor:
+        """``logsumexp`` of the grid logits (B,), streamed over beta chunks (checkpointed)."""
+        parts = [checkpoint(lambda x, s=sl: self.out_grid.to_grid(x, s).flatten(1).logsumexp(1), F,
+                            use_reentrant=False) for sl in self._chunks(F.shape[0])]
+        return torch.stack(parts, dim=1).logsumexp(dim=1)
+
+    def loss(self, out: dict, R_gt: torch.Tensor) -> torch.Tensor:
+        """Paper eq. 9: ``-log softmax(logits)[nearest cell to R_gt]``, mean over the batch."""
+        target = R_to_index(R_gt.detach(), self.G).to(out["coeffs"].device)
+        if "logits" in out:
+            return Fn.cross_entropy(out["logits"], target)
+        a, j, c = split_index(target, self.G)
+        return (self.log_normaliser(out["coeffs"]) - self.out_grid.at_cells(out["coeffs"], a, j, c)).mean()
+
+    def probabilities(self, out: dict) -> torch.Tensor:
+        """Softmax over the grid (B, G^3) (needs dense logits)."""
+        return out["logits"].softmax(dim=1)
+
+    def sample_points(self, out: dict, uv: torch.Tensor) -> torch.Tensor:
+        """Spherical features at crop points: uv (B, P, 2) in [-1, 1] -> (B, P, out_channels).
+
+        The feature of a direction ``x`` is the max of the last hidden SO(3) feature over the
+        fiber ``{g : g e_y = x}`` (equivariant: rotating the input rotates this S2 map), read at
+        the point's orthographic correspondence on the visible hemisphere.
+        """
+        return sample_alpha_beta_map(out["point_feat"], uv_to_sphere(uv, self.cfg.proj_radius))
+
+
+def rotation_6d_to_matrix(x: torch.Tensor) -> torch.Tensor:
+    """Zhou et al. 2019: (..., 6) -> (..., 3, 3) by Gram-Schmidt on two columns ``a1, a2``.
+
+    Columns ``b1 = a1/|a1|``, ``b2 = normalise(a2 - (b1.a2) b1)``, ``b3 = b1 x b2``.
+    """
+    a1, a2 = x[..., :3], x[..., 3:]
+    b1 = Fn.normalize(a1, dim=-1)
+    b2 = Fn.normalize(a2 - (b1 * a2).sum(-1, keepdim=True) * b1, dim=-1)
+    return torch.stack([b1, b2, torch.cross(b1, b2, dim=-1)], dim=-1)
+
+
+class MLPHead(nn.Module):
+    """1x1 conv, global avg+max pool, MLP to 6D, Gram-Schmidt: the ablation's "MLP" row."""
+
+    def __init__(self, cfg: SphereConfig, in_channels: int):
+        super().__init__()
+        self.cfg = cfg
+        self.conv = nn.Sequential(nn.Conv2d(in_channels, cfg.proj_channels, 1), nn.ReLU())
+        h = cfg.mlp_hidden
+        self.mlp = nn.Sequential(nn.Linear(2 * cfg.proj_channels, h), nn.ReLU(), nn.Linear(h, h), nn.ReLU(),
+                                 nn.Linear(h, 6))
+        with torch.no_grad():  # start at the identity rotation
+            self.mlp[-1].weight.mul_(0.01)
+            self.mlp[-1].bias.copy_(torch.tensor([1.0, 0, 0, 0, 1.0, 0]))
+        self.out_channels = cfg.proj_channels
+
+    def forward(self, feat: torch.Tensor) -> dict:
+        x = self.conv(feat)
+        pooled = torch.cat([x.mean(dim=(2, 3)), x.amax(dim=(2, 3))], dim=1)
+        return {"R": rotation_6d_to_matrix(self.mlp(pooled)), "point_feat": x}
+
+    def loss(self, out: dict, R_gt: torch.Tensor) -> torch.Tensor:
+        """Mean squared Frobenius distance ``|R - R_gt|_F^2`` (= 4 (1 - cos angle))."""
+        return ((out["R"] - R_gt.to(out["R"])) ** 2).sum(dim=(1, 2)).mean()
+
+    def sample_points(self, out: dict, uv: torch.Tensor) -> torch.Tensor:
+        """Projected CNN features at crop points: uv (B, P, 2) -> (B, P, out_channels)."""
+        s = Fn.grid_sample(out["point_feat"], uv[:, :, None, :].to(out["point_feat"]), align_corners=False)
+        return s[..., 0].transpose(1, 2)
+
+
+def build_rotation_head(cfg: SphereConfig, in_channels: int) -> nn.Module:
+    """The spherical head (``cfg.head == "sphere"``) or the MLP head (``"mlp"``)."""
+    return SphericalHead(cfg, in_channels) if cfg.head == "sphere" else MLPHead(cfg, in_channels)

@@ -1,0 +1,122 @@
+"""The rotation grid of the spherical head and THE mapping ``R_m2c <-> grid index``.
+
+Conventions (docs/spherical.md):
+
+- The *sphere frame* ``S`` is the camera frame (OpenCV: x right, y down, z forward) turned so
+  that the direction towards the camera (camera ``-z``) is e3nn's pole ``+y``::
+
+      x_s = C @ x_c,   C = [[1, 0, 0], [0, 0, -1], [0, 1, 0]]   (det +1)
+
+  so ``x_s = x_c``, ``y_s = -z_c``, ``z_s = y_c``. A camera-frame rotation ``R`` is
+  ``g = C R C^T`` in the sphere frame.
+- Grid size ``G``: ``G^3`` cells, e3nn Y-X-Y Euler angles ``g = Ry(alpha) Rx(beta) Ry(gamma)``
+  with ``alpha_a = 2 pi a / G``, ``beta_j = (j + 1/2) pi / G``, ``gamma_c = 2 pi c / G``
+  (the SOFT grid of Kostelec & Rockmore); flat index ``(a * G + j) * G + c``.
+- Cell ``i`` stands for the rotation ``R_m2c = C^T g_i C``.
+
+Every rotation <-> index conversion in sphpose goes through :func:`R_to_index` /
+:func:`index_to_R`; nothing outside this package sees Euler angles or the +y pole.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from sphpose_cli.model.sphere.fourier import SO3Fourier
+
+C_CAM_TO_SPHERE = ((1.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 1.0, 0.0))
+VALID_GRIDS = (10, 20, 60, 120)
+
+
+def cam_to_sphere_matrix(dtype=torch.float32, device=None) -> torch.Tensor:
+    """The fixed rotation ``C`` (3, 3) with ``x_sphere = C @ x_cam``."""
+    return torch.tensor(C_CAM_TO_SPHERE, dtype=dtype, device=device)
+
+
+def grid_angles(G: int, dtype=torch.float64) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Euler angles (radians) of the grid axes: alpha (G,), beta (G,), gamma (G,)."""
+    i = torch.arange(G, dtype=dtype)
+    return i * 2 * math.pi / G, (i + 0.5) * math.pi / G, i * 2 * math.pi / G
+
+
+def split_index(idx: torch.Tensor, G: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Flat index (...,) long -> (a, j, c) indices of alpha, beta, gamma."""
+    return idx // (G * G), (idx // G) % G, idx % G
+
+
+def index_to_R(idx: torch.Tensor, G: int) -> torch.Tensor:
+    """Grid index (...,) long -> ``R_m2c`` (..., 3, 3) float64 of that cell (camera frame)."""
+    from e3nn.o3 import angles_to_matrix
+
+    al, be, ga = grid_angles(G)
+    a, j, c = split_index(idx.long().cpu(), G)
+    g = angles_to_matrix(al[a], be[j], ga[c])
+    C = cam_to_sphere_matrix(torch.float64)
+    return C.T @ g @ C
+
+
+def R_to_sphere_coeffs(R_m2c: torch.Tensor) -> torch.Tensor:
+    """Coefficients (1) of ``f(g) = tr(g_sphere^T g)`` for ``g_sphere = C R C^T``: (B, 10).
+
+    e3nn's ``D^1(g)`` equals the matrix ``g`` itself, so ``f`` lives in degree 1 only:
+    ``F^1 = g_sphere / sqrt(3)``. Its maximum over the grid is the geodesically nearest cell
+    (``angle = acos((tr - 1)/2)`` decreases with the trace).
+    """
+    C = cam_to_sphere_matrix(torch.float64)
+    g = C @ R_m2c.to(torch.float64).cpu() @ C.T
+    B = g.shape[0]
+    return torch.cat([torch.zeros(B, 1, dtype=torch.float64), g.reshape(B, 9) / math.sqrt(3)], dim=1)
+
+
+def R_to_index(R_m2c: torch.Tensor, G: int, beta_chunk: int = 8) -> torch.Tensor:
+    """Index of the grid cell geodesically nearest to each rotation (exact, all cells scanned).
+
+    Args:
+        R_m2c: (B, 3, 3) rotation matrices, camera frame.
+        G: grid size.
+        beta_chunk: beta rows evaluated at once (bounds memory at B * G^2 * beta_chunk).
+    Returns:
+        (B,) long flat indices.
+    """
+    fo = _trace_fourier(G)
+    F = R_to_sphere_coeffs(R_m2c)
+    best_val = torch.full((F.shape[0],), -math.inf, dtype=torch.float64)
+    best_idx = torch.zeros(F.shape[0], dtype=torch.long)
+    with torch.no_grad():
+        for j0 in range(0, G, beta_chunk):
+            sl = slice(j0, min(G, j0 + beta_chunk))
+            vals = fo.to_grid(F, sl)  # (B, G, nb, G) trace values
+            nb = vals.shape[-2]
+            v, i = vals.reshape(F.shape[0], -1).max(dim=1)
+            a, jj, c = i // (nb * G), (i // G) % nb, i % G
+            better = v > best_val
+            best_val = torch.where(better, v, best_val)
+            best_idx = torch.where(better, (a * G + jj + j0) * G + c, best_idx)
+    return best_idx
+
+
+_TRACE_CACHE: dict[int, SO3Fourier] = {}
+
+
+def _trace_fourier(G: int) -> SO3Fourier:
+    if G not in _TRACE_CACHE:
+        _TRACE_CACHE[G] = SO3Fourier(1, G, G, G, dtype=torch.float64)
+    return _TRACE_CACHE[G]
+
+
+def grid_resolution(G: int) -> float:
+    """Upper bound (radians) on the angle from any rotation to its nearest cell: ``2.5 pi / G``.
+
+    By the triangle inequality of the bi-invariant metric, moving each Euler angle to its
+    nearest grid value costs at most ``pi/G`` (alpha) + ``pi/(2G)`` (beta) + ``pi/G`` (gamma).
+    """
+    return 2.5 * math.pi / G
+
+
+def geodesic_angle(R_a: torch.Tensor, R_b: torch.Tensor) -> torch.Tensor:
+    """Angle (radians) between rotations (..., 3, 3): ``acos((tr(R_a^T R_b) - 1) / 2)``."""
+    tr = (R_a * R_b).sum(dim=(-1, -2))
+    # clamp: rounding can push |cos| a hair past 1, where acos is NaN
+    return torch.acos(((tr - 1) / 2).clamp(-1.0, 1.0))

@@ -1,0 +1,80 @@
+"""Equivariance: rotating the input signal by Q rotates the output by Q (paper eq. 6)."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from e3nn import o3
+
+from sphpose_cli.model.sphere.fourier import SO3Fourier, so3_dim
+from sphpose_cli.model.sphere.head import SphereStack
+from sphpose_cli.model.sphere.layers import (S2Conv, SO3Act, SO3Conv, dh_s2_grid, rotate_s2, rotate_so3,
+                                             s2_sh)
+
+L = 4
+
+
+def _rel(a, b):
+    return float((a - b).detach().norm() / b.detach().norm())
+
+
+def test_rotating_sampled_signal_equals_wigner_on_coefficients():
+    # f(Q^-1 x) sampled and transformed == D(Q) f: ties "rotate the signal" to the coefficients
+    Q = o3.rand_matrix(dtype=torch.float64)
+    f = torch.randn(3, (L + 1) ** 2, dtype=torch.float64)
+    xyz, w, _ = dh_s2_grid(L + 1)
+    x = xyz.reshape(-1, 3)
+    values = s2_sh(L, x @ Q) @ f.T  # f(Q^T x), row vectors: x^T Q = (Q^T x)^T
+    coeffs = (w.reshape(-1, 1) * s2_sh(L, x)).T @ values
+    assert torch.allclose(coeffs.T, rotate_s2(f, Q, L), atol=1e-10)
+
+
+def test_s2_conv_left_equivariant_in_coefficients_and_on_grid():
+    conv = S2Conv(3, 5, L)
+    Q = o3.rand_matrix()
+    f = torch.randn(2, 3, (L + 1) ** 2)
+    out, out_rot = conv(f), conv(rotate_s2(f, Q, L))
+    assert _rel(out_rot, rotate_so3(out, Q, L)) < 1e-4
+    # on the grid: out'(R) = out(Q^-1 R); check at grid rotations R via the dense evaluator
+    fo = SO3Fourier(L, 6, 6, 6)
+    i = torch.arange(6, dtype=torch.float64)
+    R = o3.angles_to_matrix(i[:, None, None] * math.pi / 3, (i[None, :, None] + 0.5) * math.pi / 6, i[None, None, :] * math.pi / 3)
+    a, b, c = o3.matrix_to_angles(Q.double().T @ R)
+    D = torch.cat([math.sqrt(2 * l + 1) * o3.wigner_D(l, a.float(), b.float(), c.float()).flatten(-2) for l in range(L + 1)], -1)
+    shifted = torch.einsum("nci,xyzi->ncxyz", out.detach(), D)
+    assert _rel(fo.to_grid(out_rot), shifted) < 1e-4
+
+
+def test_so3_conv_left_equivariant():
+    conv = SO3Conv(4, 3, L)
+    Q = o3.rand_matrix()
+    F = torch.randn(2, 4, so3_dim(L))
+    assert _rel(conv(rotate_so3(F, Q, L)), rotate_so3(conv(F), Q, L)) < 1e-4
+
+
+def test_polynomial_activation_is_exactly_equivariant_on_a_fine_grid():
+    act = SO3Act(L, 3 * L + 2, "square")  # square: bandwidth 2L, times D^l: 3L; grid integrates it
+    Q = o3.rand_matrix()
+    F = torch.randn(2, 3, so3_dim(L))
+    assert _rel(act(rotate_so3(F, Q, L)), rotate_so3(act(F), Q, L)) < 1e-4
+
+
+def test_whole_stack_equivariant():
+    stack = SphereStack(2, 4, (4, 4, 4, 1), L, act_grid=3 * L + 2, act="square")
+    Q = o3.rand_matrix()
+    f = torch.randn(2, 2, (L + 1) ** 2)
+    out, _ = stack(f)
+    out_rot, _ = stack(rotate_s2(f, Q, L))
+    assert _rel(out_rot, rotate_so3(out, Q, L)) < 1e-4
+
+
+def test_relu_stack_exact_for_grid_symmetries_approximate_otherwise():
+    n = 4 * L
+    stack = SphereStack(2, 4, (4, 4, 4, 1), L, act_grid=n, act="relu")
+    f = torch.randn(2, 2, (L + 1) ** 2)
+    out, _ = stack(f)
+    Qy = o3.matrix_y(torch.tensor(2 * math.pi * 3 / n))  # permutes the grid's alphas
+    assert _rel(stack(rotate_s2(f, Qy, L))[0], rotate_so3(out, Qy, L)) < 1e-4
+    Q = o3.rand_matrix()
+    assert _rel(stack(rotate_s2(f, Q, L))[0], rotate_so3(out, Q, L)) < 0.1  # aliasing of ReLU
