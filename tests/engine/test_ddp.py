@@ -40,7 +40,6 @@ def _launch(data, out, stop=None):
                        start_method="spawn")
 
 
-@pytest.mark.slow
 def test_ddp_gloo_two_processes(toy_data, tmp_path):
 
     out = tmp_path / "ddp"
