@@ -105,7 +105,15 @@ class ModelConfig:
     crop_margin: relative margin added around the mask's bounding box for the crop.
     coarse_feature: give every vertex the coarse rotation (6D, detached) as extra features.
     kp_clamp: keypoint/deformation offsets are predicted in object diameters, targets clamped
-        to ±kp_clamp. chamfer_points: camera-facing GT points per instance for the Chamfer loss.
+        to ±kp_clamp. kp_relative: the head predicts each keypoint relative to the vertices'
+        centroid (the vertex's own offset from it is subtracted analytically); the votes and the
+        loss (keypoint − vertex) are unchanged; off: the head predicts keypoint − vertex.
+    global_feature: width of a PointNet-style object descriptor (max-pooled MLP of the level-0
+        vertex features and coordinates) appended to every vertex's input (ours; 0 = off).
+    t_from_centre: with depth, the translation puts the model's centre keypoint on the voted
+        centre (the rotation still comes from the robust keypoint fit); off: the fit's own t.
+    mask_depth_band: with depth at inference, predicted-mask pixels farther than this many object
+        diameters from the mask's median depth are dropped (0 = off; never for oracle masks). chamfer_points: camera-facing GT points per instance for the Chamfer loss.
     loss_points: model points per object for the parameter (ADD-style) loss.
     min_mask_px: predicted masks with fewer pixels are not detections.
     max_train_instances: at most this many instances per batch enter the per-object losses
@@ -127,6 +135,10 @@ class ModelConfig:
     crop_margin: float = 0.15
     coarse_feature: bool = True
     kp_clamp: float = 3.0
+    kp_relative: bool = True
+    global_feature: int = 0
+    t_from_centre: bool = True
+    mask_depth_band: float = 0.0
     chamfer_points: int = 1000
     loss_points: int = 500
     min_mask_px: int = 20
@@ -198,19 +210,24 @@ def profile_config(profile: str) -> Config:
     if profile == "small":
         return Config(
             profile="small", sphere=sph, graph=gra,
-            seg=SegConfig(widths=(24, 48, 96, 128), psp_channels=128, up_channels=(64, 32, 24),
+            seg=SegConfig(widths=(24, 48, 96, 128), psp_channels=128, up_channels=(48, 24, 16),
                           feat_channels=32, dropout=0.1),
             model=ModelConfig(crop_size=24, chamfer_points=500, loss_points=300, sampler="stratified",
-                              max_train_instances=16),
+                              max_train_instances=8, global_feature=32, mask_depth_band=1.0),
             train=TrainConfig(epochs=30, lr=1e-3, batch_size=8))
+    # mini: tuned for `make demo` on 2 CPU cores (docs/network.md, "Profiles"): thin full- and
+    # half-resolution decoder stages (they dominated the step time), a global object descriptor,
+    # a light spherical loss (its 8,000-way CE cannot generalise in a few hundred steps and its
+    # gradient is noise for the shared encoder), lr 4e-3, 14 epochs ≈ 660 steps.
     return Config(
         profile="mini", sphere=sph, graph=gra,
         data=DataConfig(workers=1, batch_size=8),
         seg=SegConfig(widths=(16, 32, 64, 96), psp_channels=96, psp_bins=(1, 2, 4),
-                      up_channels=(64, 32, 32), feat_channels=32, taps=(4, 2, 1), dropout=0.0),
+                      up_channels=(48, 24, 16), feat_channels=32, taps=(4, 2, 1), dropout=0.0),
         model=ModelConfig(crop_size=16, chamfer_points=200, loss_points=200, sampler="stratified",
-                          max_train_instances=16),
-        train=TrainConfig(epochs=20, lr=2e-3, batch_size=8, warmup_steps=20))
+                          max_train_instances=16, global_feature=32, mask_depth_band=1.0),
+        loss=LossConfig(w_sph=0.2),
+        train=TrainConfig(epochs=14, lr=4e-3, batch_size=8, warmup_steps=20, val_every=7))
 
 
 # --------------------------------------------------------------------------- dict round trip

@@ -218,7 +218,7 @@ SUITE_NAMES: tuple[str, ...] = (*SUITES, "mnist")
 #: distinct trainings fit the issue's budgets on 2 cores (arithmetic in docs/ablations.md):
 #: mini 3 epochs ≈ 25 min. small cannot fit 90 min at the measured network speed even at one
 #: epoch (docs/ablations.md says what would); it gets one epoch. ``--epochs`` overrides.
-EPOCH_SCALE: dict[str, float] = {"mini": 0.15, "small": 1 / 30, "paper": 1.0}
+EPOCH_SCALE: dict[str, float] = {"mini": 0.4, "small": 1 / 30, "paper": 1.0}
 
 
 def ablation_epochs(profile: str, default_epochs: int) -> int:

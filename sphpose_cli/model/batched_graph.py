@@ -22,6 +22,7 @@ from sphpose_cli.errors import SphposeError
 from sphpose_cli.model.graph import GraphDecoder, GraphInput, build_graph_input, match, points_in_mask
 from sphpose_cli.model.graph.grid_graph import build_topology, fit_grid_to_points, lift_vertices, vertex_depths
 from sphpose_cli.model.graph.sampling import uv_to_grid
+from sphpose_cli.model.instances import grid_sample_per_image
 
 SAMPLERS = ("poisson", "stratified")
 
@@ -85,7 +86,7 @@ def graph_input(mask: np.ndarray, K: np.ndarray, depth_m: np.ndarray | None, mea
 
 def sample_maps_batched(maps: list[torch.Tensor], img_idx: torch.Tensor, uv: torch.Tensor,
                         image_hw: tuple[int, int]) -> torch.Tensor:
-    """Bilinear look-up of whole-image maps at per-object pixel positions (one call per image).
+    """Bilinear look-up of whole-image maps at per-object pixel positions (one call per map).
 
     Args:
         maps: list of (B, C_i, H_i, W_i); img_idx: (N,) image of each object;
@@ -94,14 +95,9 @@ def sample_maps_batched(maps: list[torch.Tensor], img_idx: torch.Tensor, uv: tor
         (N, P, ΣC_i), equal to ``sample_feature_maps`` per object.
     """
     N, P, _ = uv.shape
-    out = uv.new_zeros((N, P, sum(m.shape[1] for m in maps)))
-    for b in torch.unique(img_idx).tolist():
-        sel = (img_idx == b).nonzero().flatten()
-        grid = uv_to_grid(uv[sel].reshape(-1, 2), image_hw)
-        vals = [F.grid_sample(m[b:b + 1], grid, mode="bilinear", padding_mode="border", align_corners=False)
-                [0, :, 0, :].T for m in maps]
-        out[sel] = torch.cat(vals, dim=1).reshape(len(sel), P, -1)
-    return out
+    grid = uv_to_grid(uv.reshape(-1, 2), image_hw).reshape(N, P, 1, 2)
+    vals = [grid_sample_per_image(m, img_idx, grid, "border")[..., 0].transpose(1, 2) for m in maps]
+    return torch.cat(vals, dim=2)
 
 
 def _conv(layer, h: torch.Tensor, adj: torch.Tensor) -> torch.Tensor:
@@ -127,13 +123,16 @@ def _unpool(h: torch.Tensor, parents: torch.Tensor) -> torch.Tensor:
 
 def decode_batched(dec: GraphDecoder, maps: list[torch.Tensor], img_idx: torch.Tensor,
                    image_hw: tuple[int, int], graphs: list[GraphInput],
-                   sph_feat: torch.Tensor | None = None) -> dict:
+                   sph_feat: torch.Tensor | None = None, xyz_scale: torch.Tensor | None = None) -> dict:
     """``GraphDecoder.forward`` for N objects sharing the decoder's static topology.
 
     Args:
         dec: the decoder (its parameters and cached adjacencies are used).
         maps: list of (B, C_i, H_i, W_i) whole-image CNN maps; img_idx: (N,) long.
         image_hw: (H, W). graphs: N :class:`GraphInput`. sph_feat: (N, V0, sph_channels) or None.
+        xyz_scale: (N,) metres or None: the vertex-coordinate input ``xyz − centre`` is divided by
+            it (the network passes the object diameters, so the input is O(1) for any object
+            size); None keeps the decoder's metres (then equal to ``GraphDecoder.forward``).
     Returns:
         the decoder's dict with a leading N: ``vertices``/``init``/``offsets`` (N, V_f, 3),
         ``kp_offsets`` (N, V_f, K+1, 3), ``uv`` (N, V_f, 2), ``centre`` (N, 3), [``params`` (N, 9)].
@@ -150,7 +149,10 @@ def decode_batched(dec: GraphDecoder, maps: list[torch.Tensor], img_idx: torch.T
         if sph_feat is None or sph_feat.shape != (len(graphs), xyz.shape[1], dec.sph_channels):
             raise ValueError(f"sph_feat must be ({len(graphs)}, {xyz.shape[1]}, {dec.sph_channels})")
         parts.append(sph_feat.to(dt))
-    h = torch.cat(parts + [xyz - centre[:, None]], dim=2)
+    rel = xyz - centre[:, None]
+    if xyz_scale is not None:
+        rel = rel / xyz_scale.to(dev, dt)[:, None, None]
+    h = torch.cat(parts + [rel], dim=2)
     pooled = None
     n_groups = len(dec.groups)
     for g, layers in enumerate(dec.groups):

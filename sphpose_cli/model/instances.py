@@ -38,7 +38,7 @@ def mask_boxes(masks: list[np.ndarray], margin: float) -> np.ndarray:
 
 
 def crop_maps(maps: torch.Tensor, img_idx: torch.Tensor, boxes: torch.Tensor, size: int) -> torch.Tensor:
-    """Bilinear square crops of per-image maps (one ``grid_sample`` per image).
+    """Bilinear square crops of per-image maps (one ``grid_sample`` call for all boxes).
 
     Args:
         maps: (B, C, H, W) maps covering the (H, W) image.
@@ -56,13 +56,41 @@ def crop_maps(maps: torch.Tensor, img_idx: torch.Tensor, boxes: torch.Tensor, si
     gx = (2 * u + 1) / W - 1
     gy = (2 * v + 1) / H - 1
     grid = torch.stack([gx[:, None, :].expand(N, size, size), gy[:, :, None].expand(N, size, size)], -1)
-    out = maps.new_zeros((N, C, size, size))
-    for b in torch.unique(img_idx).tolist():
-        sel = (img_idx == b).nonzero().flatten()
-        g = grid[sel].reshape(1, len(sel) * size, size, 2)
-        s = F.grid_sample(maps[b:b + 1], g, mode="bilinear", padding_mode="zeros", align_corners=False)
-        out[sel] = s.reshape(C, len(sel), size, size).transpose(0, 1)
-    return out
+    return grid_sample_per_image(maps, img_idx, grid, "zeros")
+
+
+def grid_sample_per_image(maps: torch.Tensor, img_idx: torch.Tensor, grid: torch.Tensor,
+                          padding_mode: str = "zeros") -> torch.Tensor:
+    """Bilinear look-ups of per-object grids in their own image's map, one ``grid_sample`` call.
+
+    The objects of each image are laid side by side in a padded (B, N_max·h, w, 2) grid, so the
+    backward pass writes the maps' gradient once (slicing ``maps[b:b+1]`` per image costs a
+    full-size zero fill of the gradient per slice, which dominated the CPU step time).
+
+    Args:
+        maps: (B, C, H, W). img_idx: (N,) long, image of each object.
+        grid: (N, h, w, 2) ``grid_sample`` coordinates (align_corners=False) in [-1, 1].
+        padding_mode: ``zeros`` | ``border``.
+    Returns:
+        (N, C, h, w), equal to ``grid_sample(maps[img_idx[i]:…+1], grid[i:i+1])`` per object.
+    """
+    B, C = maps.shape[:2]
+    N, h, w, _ = grid.shape
+    if N == 0:
+        return maps.new_zeros((0, C, h, w))
+    idx = img_idx.to(maps.device).long()
+    counts = torch.bincount(idx, minlength=B)
+    n_max = int(counts.max())
+    order = torch.argsort(idx, stable=True)
+    starts = torch.cumsum(counts, 0) - counts
+    slot = torch.empty_like(idx)
+    slot[order] = torch.arange(N, device=idx.device) - starts[idx[order]]
+    big = grid.new_full((B, n_max, h, w, 2), -2.0)
+    big[idx, slot] = grid.to(big.dtype)
+    s = F.grid_sample(maps, big.reshape(B, n_max * h, w, 2), mode="bilinear", padding_mode=padding_mode,
+                      align_corners=False)                                              # (B, C, n_max·h, w)
+    s = s.reshape(B, C, n_max, h, w)
+    return s[idx, :, slot]
 
 
 def uv_to_crop(uv: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
@@ -146,6 +174,24 @@ class PointHead(nn.Module):
         return self.net(h)
 
 
+class GlobalContext(nn.Module):
+    """A PointNet-style object descriptor broadcast to every vertex (ours; ``model.global_feature``).
+
+    forward(h (N, V, C), valid (N, V) bool) → (N, C_out): a per-vertex MLP, then the max over the
+    valid vertices (all when an object has none). The GCN's mean aggregation is local (a few
+    hops), so without it a vertex sees little of the object's overall shape and orientation.
+    """
+
+    def __init__(self, c_in: int, hidden: int, c_out: int):
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(c_in, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, c_out))
+
+    def forward(self, h: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        y = self.net(h)
+        ok = valid & valid.any(dim=1, keepdim=True) | ~valid.any(dim=1, keepdim=True)
+        return y.masked_fill(~ok[..., None], float("-inf")).amax(dim=1)
+
+
 def pose_point_loss(R: torch.Tensor, t: torch.Tensor, R_gt: torch.Tensor, t_gt: torch.Tensor,
                     pts: torch.Tensor, symmetric: torch.Tensor, diam: torch.Tensor) -> torch.Tensor:
     """ADD (ADD-S for symmetric objects) between predicted and GT poses, in diameters, mean.
@@ -179,6 +225,26 @@ def kp_l1_batched(pred: torch.Tensor, target: torch.Tensor, labels: torch.Tensor
     num = (w * (pred - target).abs()).sum(dim=(1, 3))
     den = w.sum(dim=(1, 3)) + 1e-3
     return (num / den).mean()
+
+
+def depth_consistent_mask(mask: np.ndarray, depth_m: np.ndarray, band_m: float, min_px: int) -> np.ndarray:
+    """Drop predicted-mask pixels whose depth is off the object: farther than ``band_m`` from
+    the mask's median valid depth (a mask bleeding onto the table or a neighbour).
+
+    Args:
+        mask: (H, W) bool; depth_m: (H, W) metres, 0 = invalid (kept: no evidence against it);
+        band_m: metres (the network passes a multiple of the object's diameter); min_px: if
+            fewer pixels would survive, the mask is returned unchanged.
+    Returns:
+        (H, W) bool, a subset of ``mask``.
+    """
+    d = depth_m[mask]
+    valid = d > 0
+    if valid.sum() < min_px:
+        return mask
+    med = np.median(d[valid])
+    keep = mask & ((depth_m <= 0) | (np.abs(depth_m - med) <= band_m))
+    return keep if keep.sum() >= min_px else mask
 
 
 def masks_from_logits(logits: torch.Tensor, min_px: int) -> list[list[tuple[int, np.ndarray, float]]]:

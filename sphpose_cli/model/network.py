@@ -76,6 +76,10 @@ class PoseNet(nn.Module):
         need_base = (not m.use_sphere) or (not m.refine) or (m.regression == "cnn" and m.target == "parameter")
         self.baseline = I.BaselineHead(c_crop, max(32, cfg.seg.feat_channels)) if need_base else None
         c_sph = (self.rot_head.out_channels if self.rot_head is not None else 0) + (6 if m.coarse_feature else 0)
+        self.context = None
+        if self.use_graph_stage and m.global_feature > 0:
+            self.context = I.GlobalContext(sum(self.seg.tap_channels) + 3, 2 * m.global_feature, m.global_feature)
+            c_sph += m.global_feature
         self.c_sph = c_sph
         taps = self.seg.tap_channels
         self.decoder = self.point_head = None
@@ -146,21 +150,34 @@ class PoseNet(nn.Module):
             if m.coarse_feature:
                 r6 = out["R_coarse"].detach()[:, :, :2].transpose(1, 2).reshape(len(objs), 1, 6)
                 parts.append(r6.expand(-1, uv.shape[1], -1))
+            if self.context is not None:
+                xyz0 = torch.as_tensor(np.stack([gr.vertices_xyz for gr in graphs]), dtype=feat.dtype, device=dev)
+                rel0 = (xyz0 - xyz0.mean(1, keepdim=True)) / diam[:, None, None]
+                g_in = torch.cat([sample_maps_batched(seg_out["taps"], b_idx, uv, (H, W)), rel0], dim=2)
+                valid = torch.as_tensor(np.stack([gr.in_mask for gr in graphs]), device=dev)
+                parts.append(self.context(g_in, valid)[:, None].expand(-1, uv.shape[1], -1))
             sph = torch.cat(parts, dim=-1)
         tick("sampling_matching")
         taps = seg_out["taps"]
         if self.decoder is not None:
-            d = decode_batched(self.decoder, taps, b_idx, (H, W), graphs, sph)
+            d = decode_batched(self.decoder, taps, b_idx, (H, W), graphs, sph, xyz_scale=diam)
             heads = {"init": d["init"], "off": d["offsets"], "kp": d["kp_offsets"], "uv": d["uv"],
                      "params": d.get("params"), "centre": d["centre"]}
         else:
             xyz = torch.as_tensor(np.stack([gr.vertices_xyz for gr in graphs]), dtype=feat.dtype, device=dev)
             auv = torch.as_tensor(np.stack([gr.assigned_uv for gr in graphs]), dtype=feat.dtype, device=dev)
             h = [sample_maps_batched(taps, b_idx, auv, (H, W))] + ([] if sph is None else [sph])
-            y = self.point_head(torch.cat(h + [xyz - xyz.mean(1, keepdim=True)], dim=2))
+            y = self.point_head(torch.cat(h + [(xyz - xyz.mean(1, keepdim=True)) / diam[:, None, None]], dim=2))
             heads = {"init": xyz, "off": y[..., :3], "kp": y[..., 3:].reshape(xyz.shape[0], xyz.shape[1], -1, 3),
                      "uv": torch.as_tensor(np.stack([gr.vertices_uv for gr in graphs]), dtype=feat.dtype, device=dev),
                      "params": None, "centre": xyz.mean(1)}
+        if m.kp_relative:
+            # The head predicts (keypoint − centre) / diameter per vertex; the vertex's own
+            # position is subtracted analytically, so a vote is centre + prediction · diameter
+            # and the network never has to learn the identity map from its xyz input.
+            verts = (heads["init"] + heads["off"] * diam[:, None, None]).detach()
+            rel = (verts - heads["centre"][:, None]) / diam[:, None, None]
+            heads["kp"] = heads["kp"] - rel[:, :, None]
         out["graphs"], out["heads"] = graphs, heads
         tick("gcn")
         return out
@@ -274,6 +291,11 @@ class PoseNet(nn.Module):
                        for lst in gt_instances]
         else:
             per_img = I.masks_from_logits(seg_out["logits"], m.min_mask_px)
+            if depth is not None and m.use_depth and m.mask_depth_band > 0:
+                d_np = depth[:, 0].cpu().numpy()
+                per_img = [[(c, I.depth_consistent_mask(mk, d_np[b], m.mask_depth_band * self.meta.diameters_m[
+                    self.meta.obj_of(c)], m.min_mask_px), s) for c, mk, s in lst] for b, lst in enumerate(per_img)]
+                per_img = [[(c, mk, s) for c, mk, s in lst if mk.any()] for lst in per_img]
         t_seg = time.perf_counter() - t0
         objs = [dict(b=b, cls=c, mask=mk, score=s) for b, lst in enumerate(per_img) for c, mk, s in lst]
         results: list[list[Detection]] = [[] for _ in range(rgb.shape[0])]
@@ -323,6 +345,8 @@ class PoseNet(nn.Module):
         try:
             if depth_np is not None:
                 R, t = fit_pose(kp_model, kp_cam, inlier_m=g.fit_inlier_m)
+                if m.t_from_centre:      # the centre vote is the best-localised keypoint
+                    t = kp_cam[-1] - R @ kp_model[-1]
             else:
                 R, t = fit_pose_pnp(kp_model, project_keypoints(kp_cam, K), K, g.pnp_reproj_px)
         except SphposeError:                         # PnP found no consensus: keep the coarse R
@@ -330,10 +354,13 @@ class PoseNet(nn.Module):
         if m.icp and depth_np is not None:
             from sphpose_cli.geometry.camera import depth_to_points
 
-            dst, _ = depth_to_points(depth_np[o["b"]], K, o["mask"])
-            if len(dst) >= 10:
-                R, t = icp(self.meta.model_points[self.meta.obj_of(o["cls"])], dst, R, t,
-                           g.icp_max_corr_m, g.icp_max_iter)
+            obs, _ = depth_to_points(depth_np[o["b"]], K, o["mask"])
+            if len(obs) >= 10:
+                # Observed → model: every depth point finds its nearest model point, so the model's
+                # hidden back side (absent from the depth) pulls nothing; then invert.
+                Ri, ti = icp(obs, self.meta.model_points[self.meta.obj_of(o["cls"])], R.T, -R.T @ t,
+                             g.icp_max_corr_m, g.icp_max_iter)
+                R, t = Ri.T, -Ri.T @ ti
         return np.asarray(R, np.float64), np.asarray(t, np.float64)
 
 

@@ -57,7 +57,7 @@ def test_key_depends_on_config_seed_epochs_and_data(kit):
 def test_default_epochs_come_from_the_profile(kit):
     plan = P.build_plan(["matching"], "mini", Path("d"), 0, kit.FakeBackend(epochs=20), True,
                         fingerprint="fp")
-    assert plan.epochs == 3  # 20 x EPOCH_SCALE["mini"] = 0.15
+    assert plan.epochs == 8  # 20 x EPOCH_SCALE["mini"] = 0.4
     plan = P.build_plan(["matching"], "small", Path("d"), 0, kit.FakeBackend(epochs=30), True,
                         fingerprint="fp")
     assert plan.epochs == 1
@@ -85,4 +85,7 @@ def test_real_config_dedupes_the_same_way():
     pytest.importorskip("sphpose_cli.config")
     plan = P.build_plan(POSE, "mini", Path("d"), 0, P.SphposeConfigBackend(), True, fingerprint="fp")
     assert len(plan.runs) == 12
-    assert plan.epochs == 3   # the mini profile trains 20 epochs; ablations 0.15 of that
+    from sphpose_cli.ablation.suites import ablation_epochs
+    from sphpose_cli.config import load_config
+
+    assert plan.epochs == ablation_epochs("mini", load_config("mini").train.epochs)

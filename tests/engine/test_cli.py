@@ -50,20 +50,23 @@ def _err(r):
 def test_train_then_infer_split(trained, toy_data, tmp_path):
     assert (trained / "val" / "epoch_002" / "table_ycb.csv").is_file()
     out = tmp_path / "preds.csv"
-    r = runner.invoke(app, ["infer", "--run", str(trained), "--data", str(toy_data), "--split", "test",
-                            "--out", str(out)])
+    # the oracle run detects every object of every test image, one time per image
+    r = runner.invoke(app, ["infer", "--run", str(trained), "--data", str(toy_data), "--out", str(out),
+                            "--oracle-masks"])
     assert r.exit_code == 0, r.output
     preds = read_bop_csv(out)
-    assert preds and {p.scene_id for p in preds} == {0} and {p.im_id for p in preds} <= {0, 1, 2}
+    assert len(preds) == 3 * 2 and {p.scene_id for p in preds} == {0} and {p.im_id for p in preds} <= {0, 1, 2}
     times = {}
     for p in preds:  # one time per image, shared by its rows
         times.setdefault(p.im_id, p.time_s)
         assert p.time_s == times[p.im_id] and p.time_s > 0
-    # the oracle run detects every object of every test image
-    r = runner.invoke(app, ["infer", "--run", str(trained), "--data", str(toy_data), "--out", str(out),
-                            "--oracle-masks"])
+    # predicted masks: a barely trained net may find nothing, but the CSV is valid and in the split
+    out2 = tmp_path / "preds_seg.csv"
+    r = runner.invoke(app, ["infer", "--run", str(trained), "--data", str(toy_data), "--split", "test",
+                            "--out", str(out2)])
     assert r.exit_code == 0, r.output
-    assert len(read_bop_csv(out)) == 3 * 2
+    assert out2.read_text().splitlines()[0] == "scene_id,im_id,obj_id,score,R,t,time"
+    assert all(p.scene_id == 0 and p.im_id in (0, 1, 2) for p in read_bop_csv(out2))
 
 
 def test_infer_one_frame_rgbd_and_rgb_only(trained, toy_data, tmp_path):

@@ -65,7 +65,10 @@ def test_outputs_of_a_run(toy_data, tmp_path, factory):
     assert (run / "checkpoints" / "best.pt").is_file()
     assert [e["event"] for e in events][:2] == ["start", "step"] and events[0]["total_steps"] == 9
     # the learning rate followed the schedule: warm-up 2 steps then cosine down to 5 %
-    assert steps[0]["lr"] == pytest.approx(2e-3 * lr_factor(1, 9, 2))
+    from sphpose_cli.config import load_config
+
+    base_lr = load_config("mini", overrides=SET).train.lr
+    assert steps[0]["lr"] == pytest.approx(base_lr * lr_factor(1, 9, 2))
 
 
 @pytest.mark.parametrize("kill_at", [3, 4])  # an epoch boundary, and mid-epoch
@@ -137,7 +140,7 @@ def test_best_checkpoint_follows_validation(toy_data, tmp_path, factory, monkeyp
         return next(scores)
 
     monkeypatch.setattr(infer, "score_predictions", fake_score)
-    run_train(_opts(toy_data, tmp_path / "r", validate=True), None, factory)
+    run_train(_opts(toy_data, tmp_path / "r", validate=True, overrides=[*SET, "train.val_every=1"]), None, factory)
     assert [s[2] for s in seen] == ["epoch_001", "epoch_002", "epoch_003"] and seen[0][0] == 2
     best = load_checkpoint(tmp_path / "r" / "checkpoints" / "best.pt")
     assert best["epoch"] == 3 and best["best_metric"] == 45.0

@@ -35,24 +35,46 @@ def meanshift_mode(votes: np.ndarray, bandwidth_m: float, rng: np.random.Generat
     Returns:
         (3,) the mode with the most votes within ``bandwidth_m``, metres.
     """
-    v = votes if len(votes) <= cap else votes[rng.choice(len(votes), size=cap, replace=False)]
-    seeds = v if len(v) <= n_seeds else v[rng.choice(len(v), size=n_seeds, replace=False)]
-    s = seeds.copy()
+    return meanshift_modes(np.asarray(votes, np.float64)[None], bandwidth_m, rng, cap, n_seeds, max_iter)[0]
+
+
+def meanshift_modes(votes: np.ndarray, bandwidth_m: float, rng: np.random.Generator,
+                    cap: int = 1000, n_seeds: int = 128, max_iter: int = 300) -> np.ndarray:
+    """:func:`meanshift_mode` for G independent vote sets of equal size at once (vectorised).
+
+    Every set uses the same capped subset and seed rows (one draw from ``rng``), so the sets
+    cost one batched kernel sum per iteration instead of G Python loops.
+
+    Args:
+        votes: (G, N, 3) metres, N ≥ 1. bandwidth_m, cap, n_seeds, max_iter: as
+            :func:`meanshift_mode`.
+    Returns:
+        (G, 3) the mode of each set with the most votes within ``bandwidth_m``, metres.
+    """
+    votes = np.asarray(votes, np.float64)
+    G, N, _ = votes.shape
+    v = votes if N <= cap else votes[:, rng.choice(N, size=cap, replace=False)]
+    M = v.shape[1]
+    s = (v if M <= n_seeds else v[:, rng.choice(M, size=n_seeds, replace=False)]).copy()   # (G, S, 3)
     inv = -0.5 / (bandwidth_m * bandwidth_m)
-    active = np.arange(len(s))                                   # seeds still moving
+    vv = (v * v).sum(-1)                                          # (G, M)
+    active = np.ones(s.shape[:2], dtype=bool)                     # seeds still moving
     for _ in range(max_iter):
-        a = s[active]
-        d2 = ((a[:, None, :] - v[None, :, :]) ** 2).sum(-1)     # (S_active, M)
-        w = np.exp(d2 * inv)
-        a_new = (w @ v) / np.maximum(w.sum(1, keepdims=True), 1e-300)
-        moving = np.abs(a_new - a).max(axis=1) >= bandwidth_m * 1e-3
-        s[active] = a_new
-        active = active[moving]
-        if len(active) == 0:
+        rows = np.nonzero(active.any(axis=1))[0]
+        if len(rows) == 0:
             break
-    d2 = ((s[:, None, :] - v[None, :, :]) ** 2).sum(-1)
-    support = (d2 < bandwidth_m * bandwidth_m).sum(1)
-    return s[int(np.argmax(support))]
+        a = s[rows]                                                # (g, S, 3)
+        d2 = (a * a).sum(-1)[:, :, None] + vv[rows, None, :] - 2.0 * a @ v[rows].transpose(0, 2, 1)
+        w = np.exp(np.maximum(d2, 0.0) * inv)                      # (g, S, M)
+        a_new = (w @ v[rows]) / np.maximum(w.sum(-1, keepdims=True), 1e-300)
+        moving = np.abs(a_new - a).max(axis=-1) >= bandwidth_m * 1e-3
+        upd = active[rows]
+        a[upd] = a_new[upd]
+        s[rows] = a
+        active[rows] = upd & moving
+    d2 = ((s[:, :, None, :] - v[:, None, :, :]) ** 2).sum(-1)      # (G, S, M)
+    support = (d2 < bandwidth_m * bandwidth_m).sum(-1)
+    return s[np.arange(G), np.argmax(support, axis=1)]
 
 
 def vote_keypoints(points, kp_offsets, cfg: GraphConfig, voters=None,
@@ -85,6 +107,5 @@ def vote_keypoints(points, kp_offsets, cfg: GraphConfig, voters=None,
         votes = votes[near]
     out = np.empty((votes.shape[1], 3))
     out[-1] = centre
-    for k in range(votes.shape[1] - 1):
-        out[k] = meanshift_mode(votes[:, k], bw, rng, **args)
+    out[:-1] = meanshift_modes(votes[:, :-1].transpose(1, 0, 2), bw, rng, **args)
     return out
