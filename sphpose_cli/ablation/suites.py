@@ -214,10 +214,11 @@ SUITE_NAMES: tuple[str, ...] = (*SUITES, "mnist")
 # --------------------------------------------------------------------------- budgets
 
 #: training epochs of an ablation run as a fraction of the profile's default epochs
-#: (``cfg.train.epochs``: mini 20, small 30), sized from measured run times so that the 13
+#: (``cfg.train.epochs``: mini 14, small 30), sized from measured step times so that the 12
 #: distinct trainings fit the issue's budgets on 2 cores (arithmetic in docs/ablations.md):
-#: mini 3 epochs ≈ 25 min. small cannot fit 90 min at the measured network speed even at one
-#: epoch (docs/ablations.md says what would); it gets one epoch. ``--epochs`` overrides.
+#: mini 0.4 x 14 = 6 epochs (~280 steps of ~0.64 s, two 1-thread jobs) ~ 20 min. small cannot
+#: fit 90 min at the measured network speed even at one epoch (docs/ablations.md says what
+#: would); it gets one epoch. ``--epochs`` overrides.
 EPOCH_SCALE: dict[str, float] = {"mini": 0.4, "small": 1 / 30, "paper": 1.0}
 
 
