@@ -8,7 +8,6 @@ their body so that ``sphpose --help`` stays fast.
 from __future__ import annotations
 
 import functools
-import sys
 from typing import Callable
 
 import typer
@@ -49,11 +48,6 @@ def command(app: typer.Typer, name: str | None = None, **kwargs) -> Callable:
     return decorator
 
 
-def not_yet(issue: int, what: str) -> None:
-    """Say plainly that a command is not built yet, and exit 2."""
-    fail(f"{what} is not implemented yet (tracked in issue #{issue})")
-
-
 def parse_ints(text: str | None) -> list[int] | None:
     """Parse ``"1,2,5"`` into ``[1, 2, 5]``; None stays None."""
     if text is None or text == "":
@@ -64,6 +58,3 @@ def parse_ints(text: str | None) -> list[int] | None:
         fail(f"expected a comma-separated list of integers, got {text!r}")
     return None
 
-
-if sys.platform == "win32":  # pragma: no cover
-    pass

@@ -4,7 +4,7 @@ so that the training engine is tested on its own."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -79,15 +79,7 @@ def make_toy_bop(root: Path, obj_ids=(1, 2), train_scenes=2, train_images=5, tes
 # --------------------------------------------------------------------------- stand-in network
 
 
-@dataclass
-class Detection:
-    obj_id: int
-    score: float
-    R_m2c: np.ndarray
-    t_m2c: np.ndarray
-    R_coarse: np.ndarray
-    mask: np.ndarray
-    timings: dict = field(default_factory=dict)
+from sphpose_cli.model.network import Detection  # noqa: E402  (the stand-in returns the real record)
 
 
 @dataclass
