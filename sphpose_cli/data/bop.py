@@ -15,13 +15,12 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 from typing import Iterable
 
 import numpy as np
 
-from sphpose_cli.data.manifest import Manifest, ManifestObject, load_manifest
+from sphpose_cli.data.manifest import Manifest, load_manifest
 from sphpose_cli.data.ply import PlyData, read_ply
 from sphpose_cli.errors import InputError
 from sphpose_cli.utils.atomic import write_text
@@ -390,19 +389,6 @@ class BopDataset:
         if not zs:
             raise InputError(self.root, "no ground truth to compute the mean object depth from")
         return float(np.mean(zs))
-
-
-@lru_cache(maxsize=8)
-def open_dataset(root: str) -> BopDataset:
-    """Cached :class:`BopDataset` by absolute path string."""
-    return BopDataset(root)
-
-
-def default_manifest(ds: BopDataset, name: str = "") -> Manifest:
-    """The manifest a plain BOP folder implies (see module docstring of ``manifest``)."""
-    return Manifest(objects=[ManifestObject(o.obj_id, o.name, o.symmetric) for o in ds.objects.values()],
-                    name=name or ds.root.name,
-                    splits={"train": ds.split_role("train"), "test": ds.split_role("test")})
 
 
 # --------------------------------------------------------------------------- writers
