@@ -349,6 +349,12 @@ class PoseNet(nn.Module):
                     t = kp_cam[-1] - R @ kp_model[-1]
             else:
                 R, t = fit_pose_pnp(kp_model, project_keypoints(kp_cam, K), K, g.pnp_reproj_px)
+                # PnP's depth is ill-conditioned when a few voted keypoints are noisy; the voted 3D
+                # keypoints sit near the plane depth, so a PnP depth off by more than 2x from the
+                # voted centre's is rejected for the least-squares fit of those 3D votes.
+                z_vote = kp_cam[-1, 2]
+                if not 0.5 * z_vote < t[2] < 2.0 * z_vote:
+                    R, t = fit_pose(kp_model, kp_cam, inlier_m=g.fit_inlier_m)
         except SphposeError:                         # PnP found no consensus: keep the coarse R
             R, t = _np(out["R_coarse"][i]).astype(np.float64), kp_cam[-1]
         if m.icp and depth_np is not None:
