@@ -33,9 +33,8 @@ from sphpose_cli.config import Config
 from sphpose_cli.errors import SphposeError
 from sphpose_cli.model import instances as I
 from sphpose_cli.model.batched_graph import decode_batched, graph_input, sample_maps_batched
-from sphpose_cli.model.graph import (GraphDecoder, chamfer_distance, fit_pose, fit_pose_pnp, icp,
-                                     params_to_pose, points_in_mask, rot6d_to_R,
-                                     project_keypoints, vote_keypoints)
+from sphpose_cli.model.graph import (GraphDecoder, chamfer_distance, fit_pose, fit_pose_rgb, icp,
+                                     params_to_pose, points_in_mask, rot6d_to_R, vote_keypoints)
 from sphpose_cli.model.meta import DatasetMeta
 from sphpose_cli.model.segmentation import SegmentationNet
 from sphpose_cli.model.sphere import build_rotation_head
@@ -348,13 +347,8 @@ class PoseNet(nn.Module):
                 if m.t_from_centre:      # the centre vote is the best-localised keypoint
                     t = kp_cam[-1] - R @ kp_model[-1]
             else:
-                R, t = fit_pose_pnp(kp_model, project_keypoints(kp_cam, K), K, g.pnp_reproj_px)
-                # PnP's depth is ill-conditioned when a few voted keypoints are noisy; the voted 3D
-                # keypoints sit near the plane depth, so a PnP depth off by more than 2x from the
-                # voted centre's is rejected for the least-squares fit of those 3D votes.
-                z_vote = kp_cam[-1, 2]
-                if not 0.5 * z_vote < t[2] < 2.0 * z_vote:
-                    R, t = fit_pose(kp_model, kp_cam, inlier_m=g.fit_inlier_m)
+                R, t = fit_pose_rgb(kp_model, kp_cam, K, g.pnp_reproj_px, g.fit_inlier_m,
+                                    g.pnp_max_depth_ratio)
         except SphposeError:                         # PnP found no consensus: keep the coarse R
             R, t = _np(out["R_coarse"][i]).astype(np.float64), kp_cam[-1]
         if m.icp and depth_np is not None:

@@ -6,7 +6,7 @@ from scipy.spatial.transform import Rotation
 
 from sphpose_cli.geometry.camera import project, transform
 from sphpose_cli.geometry.rotations import angle_between, random_rotations
-from sphpose_cli.model.graph.fitting import (fit_pose, fit_pose_pnp, icp, kabsch,
+from sphpose_cli.model.graph.fitting import (fit_pose, fit_pose_pnp, fit_pose_rgb, icp, kabsch,
                                              open3d_available, project_keypoints)
 
 K = np.array([[572.4, 0, 325.3], [0, 573.6, 242.0], [0, 0, 1]])
@@ -73,6 +73,27 @@ def test_pnp_with_one_outlier_and_project_keypoints(rng):
     uv[4] += [40.0, -25.0]
     R_est, t_est = fit_pose_pnp(kp_m, uv, K, reproj_px=3.0)
     assert angle_between(R_est, R) < 1e-6 and np.abs(t_est - t).max() < 1e-6
+
+
+def test_rgb_fit_keeps_pnp_when_votes_agree_and_rejects_a_far_pnp_depth(rng):
+    R, t = pose(rng)
+    kp_m = rng.uniform(-0.08, 0.08, size=(9, 3))
+    kp_m[-1] = 0.0                                     # the centre keypoint is last
+    kp_c = transform(kp_m, R, t)
+    R_est, t_est = fit_pose_rgb(kp_m, kp_c, K)         # consistent votes: the PnP pose
+    assert angle_between(R_est, R) < 1e-6 and np.abs(t_est - t).max() < 1e-6
+    # Votes whose 2D projections say depth z but whose 3D positions sit at z / 3 (as the
+    # plane-initialised graph can vote): PnP recovers z, the guard rejects it (3x > 2x) and
+    # returns the least-squares fit of the 3D votes instead.
+    near = kp_c / 3.0
+    R_fb, t_fb = fit_pose_rgb(kp_m, near, K, max_depth_ratio=2.0)
+    R_ls, t_ls = fit_pose(kp_m, near)
+    np.testing.assert_allclose(R_fb, R_ls, atol=1e-9)
+    np.testing.assert_allclose(t_fb, t_ls, atol=1e-9)
+    assert abs(t_fb[2] - t[2] / 3.0) < 0.05
+    # a looser guard keeps the PnP depth
+    _, t_keep = fit_pose_rgb(kp_m, near, K, max_depth_ratio=4.0)
+    assert abs(t_keep[2] - t[2]) < 1e-3
 
 
 def _icp_case(rng):

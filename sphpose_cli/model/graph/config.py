@@ -45,6 +45,8 @@ class GraphConfig:
         vote_max_iter: MeanShift iterations cap (PVN3D: 300); stops at bandwidth·1e-3 shift.
         fit_inlier_m: keypoint residual below which a keypoint is an inlier of the rigid fit.
         pnp_reproj_px: RANSAC reprojection threshold of the no-depth PnP fit, pixels.
+        pnp_max_depth_ratio: a no-depth PnP translation whose z is off the voted centre's by
+            more than this factor is replaced by the 3D-vote fit (``fitting.fit_pose_rgb``).
         use_icp: refine with ICP against the depth points (paper: off).
         icp_max_corr_m, icp_max_iter: ICP correspondence distance (metres) and iterations.
     Misc:
@@ -70,6 +72,7 @@ class GraphConfig:
     vote_max_iter: int = 300
     fit_inlier_m: float = 0.02
     pnp_reproj_px: float = 4.0
+    pnp_max_depth_ratio: float = 2.0
     use_icp: bool = False
     icp_max_corr_m: float = 0.02
     icp_max_iter: int = 50

@@ -108,6 +108,32 @@ def fit_pose_pnp(kp_model: np.ndarray, kp_uv: np.ndarray, K: np.ndarray,
     return cv2.Rodrigues(rvec)[0], tvec.ravel()
 
 
+def fit_pose_rgb(kp_model: np.ndarray, kp_cam: np.ndarray, K: np.ndarray, reproj_px: float = 4.0,
+                 inlier_m: float | None = None,
+                 max_depth_ratio: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """No-depth pose: PnP on the projected votes, guarded by the votes' own depth.
+
+    PnP's depth is ill-conditioned when a few of the 2D keypoints are noisy. The voted 3D
+    keypoints of the plane-initialised graph carry a depth of their own, so a PnP translation
+    whose z differs from the voted centre's by more than ``max_depth_ratio``× (either way) is
+    rejected for the least-squares fit of the 3D votes (:func:`fit_pose`).
+
+    Args:
+        kp_model: (N, 3) metres, model frame (the centre last); kp_cam: (N, 3) metres, voted,
+            camera frame; K: (3, 3); reproj_px: PnP RANSAC threshold, pixels;
+        inlier_m: :func:`fit_pose`'s inlier threshold for the fallback; max_depth_ratio: > 1.
+    Returns:
+        R_m2c (3, 3), t_m2c (3,) metres.
+    Raises:
+        SphposeError: if PnP finds no pose (the caller decides the fallback).
+    """
+    R, t = fit_pose_pnp(kp_model, project_keypoints(kp_cam, K), K, reproj_px)
+    z_vote = float(kp_cam[-1, 2])
+    if not z_vote / max_depth_ratio < t[2] < z_vote * max_depth_ratio:
+        return fit_pose(kp_model, kp_cam, inlier_m=inlier_m)
+    return R, t
+
+
 def project_keypoints(kp_cam: np.ndarray, K: np.ndarray) -> np.ndarray:
     """(N, 3) camera-frame keypoints to (N, 2) pixels (the no-depth path's PnP input)."""
     return project(np.asarray(kp_cam, np.float64), np.asarray(K, np.float64))
