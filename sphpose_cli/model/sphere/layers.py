@@ -84,19 +84,29 @@ def so3_near_identity_flat_wigner(L: int, max_beta: float = math.pi / 8, n_alpha
         return torch.cat([math.sqrt(2 * l + 1) * wigner_D(l, A, Bt, Cg).flatten(-2) for l in range(L + 1)], -1)
 
 
-class S2Conv(nn.Module):
+class _GridKernel(nn.Module):
+    """A correlation kernel given by its values at n_k points near the identity.
+
+    ``basis`` (n_k, n) holds the harmonics (S2) or flattened Wigner-D (SO(3)) at those points;
+    the kernel's coefficients are ``weight @ basis / sqrt(n_k c_in)``, (c_in, c_out, n).
+    """
+
+    def __init__(self, c_in: int, c_out: int, L: int, basis: torch.Tensor):
+        super().__init__()
+        self.L, self.c_in, self.c_out = L, c_in, c_out
+        self.register_buffer("basis", basis.float(), persistent=False)
+        self.weight = nn.Parameter(torch.randn(c_in, c_out, basis.shape[0]))
+
+    def kernel(self) -> torch.Tensor:
+        """Kernel coefficients (c_in, c_out, n)."""
+        return torch.einsum("iok,kn->ion", self.weight, self.basis) / math.sqrt(self.basis.shape[0] * self.c_in)
+
+
+class S2Conv(_GridKernel):
     """S2 -> SO(3) correlation: (B, c_in, (L+1)^2) -> (B, c_out, so3_dim(L))."""
 
     def __init__(self, c_in: int, c_out: int, L: int):
-        super().__init__()
-        self.L, self.c_in, self.c_out = L, c_in, c_out
-        Y = s2_sh(L, s2_near_identity_grid())  # (n_k, (L+1)^2)
-        self.register_buffer("Y", Y.float(), persistent=False)
-        self.weight = nn.Parameter(torch.randn(c_in, c_out, Y.shape[0]))
-
-    def kernel(self) -> torch.Tensor:
-        """Kernel coefficients kappa (c_in, c_out, (L+1)^2)."""
-        return torch.einsum("iok,kn->ion", self.weight, self.Y) / math.sqrt(self.Y.shape[0] * self.c_in)
+        super().__init__(c_in, c_out, L, s2_sh(L, s2_near_identity_grid()))  # (n_k, (L+1)^2)
 
     def forward(self, f: torch.Tensor) -> torch.Tensor:
         kap = self.kernel()
@@ -108,19 +118,11 @@ class S2Conv(nn.Module):
         return torch.cat(out, dim=-1)
 
 
-class SO3Conv(nn.Module):
+class SO3Conv(_GridKernel):
     """SO(3) -> SO(3) correlation: (B, c_in, so3_dim(L)) -> (B, c_out, so3_dim(L))."""
 
     def __init__(self, c_in: int, c_out: int, L: int):
-        super().__init__()
-        self.L, self.c_in, self.c_out = L, c_in, c_out
-        D = so3_near_identity_flat_wigner(L)  # (n_k, so3_dim)
-        self.register_buffer("D", D.float(), persistent=False)
-        self.weight = nn.Parameter(torch.randn(c_in, c_out, D.shape[0]))
-
-    def kernel(self) -> torch.Tensor:
-        """Kernel coefficients K (c_in, c_out, so3_dim)."""
-        return torch.einsum("iok,kn->ion", self.weight, self.D) / math.sqrt(self.D.shape[0] * self.c_in)
+        super().__init__(c_in, c_out, L, so3_near_identity_flat_wigner(L))  # (n_k, so3_dim)
 
     def forward(self, F: torch.Tensor) -> torch.Tensor:
         K = self.kernel()
