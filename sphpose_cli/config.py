@@ -74,6 +74,10 @@ class SegConfig:
     upsampling stages (1/4, 1/2, 1/1). feat_channels: the ``final`` per-pixel feature head.
     taps: strides of the feature maps sampled for the graph (8, 4, 2, 1). skip: concatenate the
     encoder map of the same stride in the decoder (ours). dropout: Dropout2d after PSP/up stages.
+    head_stride: resolution of the two 1×1 heads: 1 (the template's, full resolution after the
+    third upsampling stage) or 2 (ours, for CPU profiles: the third stage is dropped, the heads run
+    at 1/2 and the class logits are bilinearly upsampled to full resolution; tap 1 is then the
+    ``final`` features at 1/2).
     """
 
     backbone: str = "resnet18"
@@ -86,6 +90,11 @@ class SegConfig:
     taps: tuple[int, ...] = (8, 4, 2, 1)
     skip: bool = True
     dropout: float = 0.15
+    head_stride: int = 1
+
+    def __post_init__(self) -> None:
+        if self.head_stride not in (1, 2):
+            raise SphposeError(f"seg.head_stride must be 1 or 2, got {self.head_stride!r}")
 
 
 @dataclass
@@ -170,7 +179,10 @@ class LossConfig:
 @dataclass
 class TrainConfig:
     """Optimisation. lr/weight_decay for AdamW; scheduler ``cosine`` | ``constant`` with
-    ``warmup_steps`` linear warm-up; grad_clip: max global grad norm (0 = off)."""
+    ``warmup_steps`` linear warm-up; grad_clip: max global grad norm (0 = off).
+    max_steps: a step budget (0 = off): training ends after min(max_steps, epochs × steps per
+    epoch) optimiser steps, the last epoch cut short, and the LR schedule spans that total (used
+    by the ablation suites to fit a time budget; the paper trains whole epochs)."""
 
     epochs: int = 50
     lr: float = 1e-3
@@ -183,6 +195,7 @@ class TrainConfig:
     grad_clip: float = 5.0
     scheduler: str = "cosine"
     warmup_steps: int = 50
+    max_steps: int = 0
 
 
 @dataclass
@@ -210,8 +223,9 @@ def profile_config(profile: str) -> Config:
     if profile == "small":
         return Config(
             profile="small", sphere=sph, graph=gra,
-            seg=SegConfig(widths=(24, 48, 96, 128), psp_channels=128, up_channels=(48, 24, 16),
-                          feat_channels=32, dropout=0.1),
+            seg=SegConfig(widths=(16, 32, 64, 96), psp_channels=96, psp_bins=(1, 2, 4),
+                          up_channels=(48, 24, 16), feat_channels=32, taps=(4, 2, 1), dropout=0.1,
+                          head_stride=2),
             model=ModelConfig(crop_size=24, chamfer_points=500, loss_points=300, sampler="stratified",
                               max_train_instances=8, global_feature=32, mask_depth_band=1.0),
             train=TrainConfig(epochs=30, lr=1e-3, batch_size=8))

@@ -46,6 +46,7 @@ class AblateOptions:
     out: Path = Path("results/ablations")
     runs_root: Path = Path("runs/ablations")
     epochs: int | None = None
+    max_steps: int | None = -1  # -1: the profile's budget (suites.ABLATION_MAX_STEPS); 0: whole epochs
     device: str | None = None
 
 
@@ -190,7 +191,8 @@ def run_ablations(opts: AblateOptions, *, sphpose: list[str] | None = None,
         data, _ = prepare_data(opts, sphpose, runner, log)
         name, symmetric, diameters = dataset_info(data)
         infer_set = has_option(probe(sphpose, ["infer"]), "--set")
-        plan = build_plan(pose, opts.profile, data, opts.seed, backend, infer_set, epochs=opts.epochs)
+        plan = build_plan(pose, opts.profile, data, opts.seed, backend, infer_set, epochs=opts.epochs,
+                          max_steps=opts.max_steps)
     report.plan = plan
     if plan is None:
         plan = Plan(opts.profile, Path(opts.data or "."), opts.seed, 0, {}, {}, [], False, "")
@@ -198,7 +200,7 @@ def run_ablations(opts: AblateOptions, *, sphpose: list[str] | None = None,
                            sphpose=sphpose, runner=runner, device=opts.device, extra=extra, log=log)
     report.results = results
     footer = Footer(opts.profile, str(plan.data), name, opts.seed, plan.epochs, str(opts.runs_root),
-                    plan.infer_set)
+                    plan.infer_set, plan.max_steps)
     tables: dict[str, list[Row]] = {}
     for s in pose:
         rows, per_object = collect_rows(plan, s, results, Path(opts.runs_root), symmetric, diameters)

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
-from sphpose_cli.ablation.suites import SUITES, ablation_epochs, variant_overrides
+from sphpose_cli.ablation.suites import SUITES, ablation_epochs, ablation_max_steps, variant_overrides
 from sphpose_cli.errors import SphposeError
 
 
@@ -97,6 +97,7 @@ class Plan:
     suites: list[str]
     infer_set: bool
     data_fingerprint: str
+    max_steps: int | None = None
 
 
 def eval_slug(infer_overrides: tuple[str, ...]) -> str:
@@ -121,15 +122,19 @@ def data_fingerprint(data: Path) -> str:
     return h.hexdigest()[:16]
 
 
-def run_key(config_hash: str, seed: int, epochs: int, fingerprint: str) -> str:
-    """The cache key of a training: 16 hex of SHA-256 over config hash, seed, epochs, dataset."""
-    blob = json.dumps({"config": config_hash, "seed": seed, "epochs": epochs, "data": fingerprint},
-                      sort_keys=True)
+def run_key(config_hash: str, seed: int, epochs: int, fingerprint: str, max_steps: int | None = None) -> str:
+    """The cache key of a training: 16 hex of SHA-256 over config hash, seed, epochs, dataset
+    (and the step budget, when there is one)."""
+    d = {"config": config_hash, "seed": seed, "epochs": epochs, "data": fingerprint}
+    if max_steps:
+        d["max_steps"] = int(max_steps)
+    blob = json.dumps(d, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
 def build_plan(suites: list[str], profile: str, data: Path, seed: int, backend: ConfigBackend,
-               infer_set: bool, epochs: int | None = None, fingerprint: str | None = None) -> Plan:
+               infer_set: bool, epochs: int | None = None, fingerprint: str | None = None,
+               max_steps: int | None = -1) -> Plan:
     """Deduplicate the variants of ``suites`` into distinct runs.
 
     Args:
@@ -138,9 +143,14 @@ def build_plan(suites: list[str], profile: str, data: Path, seed: int, backend: 
         backend: config hashing; infer_set: whether ``sphpose infer`` accepts ``--set``.
         epochs: training epochs (default: :func:`suites.ablation_epochs` of the profile).
         fingerprint: dataset fingerprint (default: :func:`data_fingerprint` of ``data``).
+        max_steps: step budget per training (-1: :func:`suites.ablation_max_steps` of the
+            profile; None or 0: whole epochs).
     """
     if epochs is None:
         epochs = ablation_epochs(profile, backend.default_epochs(profile))
+    if max_steps == -1:
+        max_steps = ablation_max_steps(profile)
+    max_steps = int(max_steps) if max_steps else None
     fp = fingerprint if fingerprint is not None else data_fingerprint(data)
     runs: dict[str, RunSpec] = {}
     refs: dict[tuple[str, str], VariantRef] = {}
@@ -153,7 +163,7 @@ def build_plan(suites: list[str], profile: str, data: Path, seed: int, backend: 
             if not infer_set:
                 train, infer = tuple(sorted(train + infer)), ()
             chash = backend.config_hash(profile, train)
-            key = run_key(chash, seed, epochs, fp)
+            key = run_key(chash, seed, epochs, fp, max_steps)
             run = runs.setdefault(key, RunSpec(key, train, chash))
             slug = eval_slug(infer)
             old = run.evals.get(slug)
@@ -161,4 +171,4 @@ def build_plan(suites: list[str], profile: str, data: Path, seed: int, backend: 
             run.evals[slug] = EvalSpec(slug, infer, tables)
             run.variants.append((sname, vname))
             refs[(sname, vname)] = VariantRef(sname, vname, key, slug)
-    return Plan(profile, Path(data), seed, epochs, runs, refs, list(suites), infer_set, fp)
+    return Plan(profile, Path(data), seed, epochs, runs, refs, list(suites), infer_set, fp, max_steps)

@@ -116,6 +116,8 @@ def train_argv(plan: Plan, run: RunSpec, run_dir: Path, sphpose: list[str], resu
     """``sphpose train`` for ``run`` (overrides as repeated ``--set``)."""
     argv = [*sphpose, "train", "--data", str(plan.data), "--out", str(run_dir),
             "--profile", plan.profile, "--seed", str(plan.seed), "--epochs", str(plan.epochs)]
+    if plan.max_steps:
+        argv += ["--max-steps", str(plan.max_steps)]
     for o in run.train_overrides:
         argv += ["--set", o]
     if device:
@@ -204,7 +206,7 @@ def execute_run(plan: Plan, run: RunSpec, runs_root: Path, *, sphpose: list[str]
         write_json(rdir / TRAIN_MARKER, {
             "key": run.key, "config_hash": run.config_hash, "profile": plan.profile,
             "overrides": list(run.train_overrides), "seed": plan.seed, "epochs": plan.epochs,
-            "data": str(plan.data), "data_fingerprint": plan.data_fingerprint,
+            "max_steps": plan.max_steps, "data": str(plan.data), "data_fingerprint": plan.data_fingerprint,
             "variants": [f"{s}/{v}" for s, v in run.variants],
             "command": display_command(train_cmd, sphpose), "resumed": res.resumed,
             "seconds": round(time.monotonic() - ts, 1), "finished": time.strftime("%Y-%m-%d %H:%M:%S")})

@@ -222,6 +222,17 @@ SUITE_NAMES: tuple[str, ...] = (*SUITES, "mnist")
 EPOCH_SCALE: dict[str, float] = {"mini": 0.4, "small": 1 / 30, "paper": 1.0}
 
 
+#: step budget of one ablation training per profile (``train.max_steps``; the LR schedule spans
+#: it), sized so that the 13 trainings fit the issue's 90 minutes at ``small`` on 2 cores
+#: (arithmetic in docs/ablations.md). None: whole epochs. ``--max-steps`` overrides.
+ABLATION_MAX_STEPS: dict[str, int | None] = {"mini": None, "small": 300, "paper": None}
+
+
+def ablation_max_steps(profile: str) -> int | None:
+    """The step budget of one ablation training under ``profile`` (None: whole epochs)."""
+    return ABLATION_MAX_STEPS.get(profile)
+
+
 def ablation_epochs(profile: str, default_epochs: int) -> int:
     """Epochs for one ablation training under ``profile`` (at least 1)."""
     return max(1, round(default_epochs * EPOCH_SCALE.get(profile, 1.0)))

@@ -48,6 +48,7 @@ class Footer:
     epochs: int
     runs_root: str
     infer_set: bool
+    max_steps: int | None = None
 
 
 def _fmt(v: float | None, digits: int = 1) -> str:
@@ -119,7 +120,9 @@ def _footer_md(footer: Footer, rows: list[Row]) -> list[str]:
     out = ["", "## Provenance", "",
            f"- profile `{footer.profile}`, dataset `{footer.data}`"
            + (f" ({footer.dataset_name})" if footer.dataset_name else "")
-           + f", seed {footer.seed}, {footer.epochs} training epochs per run",
+           + f", seed {footer.seed}, {footer.epochs} training epochs per run"
+           + (f", cut at {footer.max_steps} steps (`train.max_steps`, the LR schedule spans them)"
+              if footer.max_steps else ""),
            f"- runs cached under `{footer.runs_root}/<run>/`; inference-time switches "
            + ("applied with `sphpose infer --set`" if footer.infer_set else
               "trained as separate runs (this `sphpose infer` has no `--set`)"),

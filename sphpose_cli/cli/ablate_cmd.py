@@ -25,13 +25,16 @@ def ablate_cmd(
     runs: Path = typer.Option(Path("runs/ablations"), "--runs", help="Run cache folder."),
     epochs: Optional[int] = typer.Option(None, "--epochs", min=1, help="Training epochs per run; "
                                          "default: the profile's epochs × the ablation scale."),
+    max_steps: Optional[int] = typer.Option(None, "--max-steps", min=0, help="Step budget per "
+                                            "training; default: the profile's (small 300), 0: whole epochs."),
     device: Optional[str] = typer.Option(None, "--device", help="Passed to sphpose train."),
 ) -> None:
     """Reproduce the paper's ablation tables into OUT/<table>.csv and .md (cached runs)."""
     from sphpose_cli.ablation.ablate import AblateOptions, run_ablations
 
     opts = AblateOptions(suites=[suite], profile=profile, data=data, jobs=jobs, force=force,
-                         seed=seed, out=out, runs_root=runs, epochs=epochs, device=device)
+                         seed=seed, out=out, runs_root=runs, epochs=epochs, device=device,
+                         max_steps=-1 if max_steps is None else max_steps)
     report = run_ablations(opts, log=lambda s: console.print(s, markup=False, highlight=False))
     console.print(f"wrote {len(report.written)} files under {out} in {report.seconds / 60:.1f} min",
                   markup=False)

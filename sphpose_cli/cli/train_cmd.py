@@ -54,6 +54,9 @@ def train_cmd(
     set_: Annotated[Optional[list[str]], typer.Option("--set", help="Override, e.g. train.lr=3e-4 "
                                                       "(repeatable).")] = None,
     epochs: Annotated[Optional[int], typer.Option("--epochs", help="Override train.epochs.")] = None,
+    max_steps: Annotated[Optional[int], typer.Option("--max-steps", min=0, help="Override train.max_steps: "
+                                                     "stop after this many steps, LR schedule fitted "
+                                                     "to them (0 = whole epochs).")] = None,
     device: Annotated[str, typer.Option("--device", help="cpu | cuda (mixed precision with train.amp).")] = "cpu",
     seed: Annotated[Optional[int], typer.Option("--seed", help="Override train.seed.")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="Continue the run in --out bit-for-bit "
@@ -73,7 +76,7 @@ def train_cmd(
     if profile is None:
         profile = (read_config_file(config).get("profile") if config is not None else None) or "mini"
     opts = TrainOptions(data=data, out=out, profile=profile, config_file=config, overrides=list(set_ or []),
-                        epochs=epochs, device=device, seed=seed, resume=resume, backbone_weights=backbone_weights,
+                        epochs=epochs, max_steps=max_steps, device=device, seed=seed, resume=resume, backbone_weights=backbone_weights,
                         workers=workers, stop_after_steps=stop_after_steps, validate=not no_validate)
     rank0 = int(__import__("os").environ.get("RANK", "0")) == 0
     progress = _Progress(rank0)

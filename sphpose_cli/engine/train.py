@@ -51,6 +51,7 @@ class TrainOptions:
     config_file: Path | None = None
     overrides: Sequence[str] = ()
     epochs: int | None = None
+    max_steps: int | None = None
     device: str = "cpu"
     seed: int | None = None
     resume: bool = False
@@ -90,6 +91,8 @@ def resolve_config(opts: TrainOptions, fx: Factory):
     overrides = list(opts.overrides)
     if opts.epochs is not None:
         overrides.append(f"train.epochs={opts.epochs}")
+    if opts.max_steps is not None:
+        overrides.append(f"train.max_steps={opts.max_steps}")
     if opts.seed is not None:
         overrides.append(f"train.seed={opts.seed}")
     return fx.load_config(opts.profile, opts.config_file, overrides)
@@ -193,6 +196,10 @@ class _Trainer:
         self.steps_per_epoch = math.ceil(self.sampler.per_rank() / self.bs)
         self.epochs = int(cfg.train.epochs)
         total = self.epochs * self.steps_per_epoch
+        budget = int(getattr(cfg.train, "max_steps", 0) or 0)
+        if budget > 0:
+            total = min(total, budget)
+        self.total = total
         warmup = min(int(getattr(cfg.train, "warmup_steps", 0) or max(total // 20, 1)), total)
         schedule = str(getattr(cfg.train, "scheduler", "cosine"))
         if schedule not in ("cosine", "constant"):
@@ -263,12 +270,12 @@ class _Trainer:
         ck = self._setup()
         self._build(ck)
         self._write_config()
-        self.cb({"event": "start", "total_steps": self.epochs * self.steps_per_epoch,
+        self.cb({"event": "start", "total_steps": self.total,
                  "global_step": self.global_step, "epochs": self.epochs,
                  "steps_per_epoch": self.steps_per_epoch, "world_size": self.info.world_size})
         status = "finished"
         with _StopFlag() as flag:
-            while self.epoch < self.epochs:
+            while self.epoch < self.epochs and self.global_step < self.total:
                 status = self._epoch(flag)
                 if status != "epoch_done":
                     break
@@ -341,7 +348,8 @@ class _Trainer:
                   "images_per_s": len(batch["frame"]) * self.info.world_size / max(now - t_last, 1e-9),
                   "world_size": self.info.world_size}
             t_last = now
-            if self.global_step % log_every == 0 or k == self.steps_per_epoch:
+            budget_done = self.global_step >= self.total
+            if self.global_step % log_every == 0 or k == self.steps_per_epoch or budget_done:
                 self.log.write(ev)
             try:
                 self.cb(ev)
@@ -353,12 +361,14 @@ class _Trainer:
                 self._save(e, k, self.global_step)
                 self.epoch, self.epoch_step = e, k
                 return "interrupted" if flag.set else "stopped"
+            if budget_done:  # train.max_steps reached: this epoch is the last
+                break
         return self._end_epoch(e)
 
     def _end_epoch(self, e: int) -> str:
         means = {n: v / max(self.count, 1) for n, v in self.sums.items()}
         val_every = int(getattr(self.cfg.train, "val_every", 1) or 0)
-        last = e + 1 == self.epochs
+        last = e + 1 == self.epochs or self.global_step >= self.total
         metrics = {}
         if self.opts.validate and self.val_frames and val_every > 0 and ((e + 1) % val_every == 0 or last):
             if self.info.is_main:

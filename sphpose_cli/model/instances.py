@@ -37,17 +37,20 @@ def mask_boxes(masks: list[np.ndarray], margin: float) -> np.ndarray:
     return out
 
 
-def crop_maps(maps: torch.Tensor, img_idx: torch.Tensor, boxes: torch.Tensor, size: int) -> torch.Tensor:
+def crop_maps(maps: torch.Tensor, img_idx: torch.Tensor, boxes: torch.Tensor, size: int,
+              image_hw: tuple[int, int] | None = None) -> torch.Tensor:
     """Bilinear square crops of per-image maps (one ``grid_sample`` call for all boxes).
 
     Args:
-        maps: (B, C, H, W) maps covering the (H, W) image.
-        img_idx: (N,) long image of each box. boxes: (N, 3) ``(c_u, c_v, side)`` pixels.
-        size: S, crop side in cells.
+        maps: (B, C, h, w) maps covering the whole (H, W) image (any resolution).
+        img_idx: (N,) long image of each box. boxes: (N, 3) ``(c_u, c_v, side)`` image pixels.
+        size: S, crop side in cells. image_hw: (H, W) of the image the boxes are in; default
+            the maps' own size.
     Returns:
         (N, C, S, S); outside the image zeros.
     """
-    B, C, H, W = maps.shape
+    B, C = maps.shape[:2]
+    H, W = image_hw if image_hw is not None else maps.shape[-2:]
     N = boxes.shape[0]
     t = (2 * torch.arange(size, device=maps.device, dtype=maps.dtype) + 1) / size - 1     # (S,)
     bx = boxes.to(maps)

@@ -110,7 +110,7 @@ class PoseNet(nn.Module):
         tick = timer or (lambda name: None)
         m = self.cfg.model
         feat = seg_out["feat"]
-        H, W = feat.shape[-2:]
+        H, W = seg_out["logits"].shape[-2:]  # the image's size (feat may be at 1/seg.head_stride)
         dev = feat.device
         b_idx = torch.tensor([o["b"] for o in objs], device=dev)
         cls = torch.tensor([o["cls"] for o in objs], device=dev)
@@ -118,7 +118,7 @@ class PoseNet(nn.Module):
         boxes = torch.tensor(I.mask_boxes(masks_np, m.crop_margin), dtype=feat.dtype, device=dev)
         Kn = K[b_idx].to(feat.dtype)
         mask_t = torch.from_numpy(np.stack(masks_np)).to(dev, feat.dtype)[:, None]
-        crop = torch.cat([I.crop_maps(feat, b_idx, boxes, m.crop_size),
+        crop = torch.cat([I.crop_maps(feat, b_idx, boxes, m.crop_size, (H, W)),
                           I.crop_maps(mask_t, torch.arange(len(objs), device=dev), boxes, m.crop_size)], 1)
         R_ray = I.ray_rotation(boxes[:, :2], Kn)
         out = {"boxes": boxes, "R_ray": R_ray, "cls": cls, "b": b_idx, "K": Kn}

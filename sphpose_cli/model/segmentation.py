@@ -126,9 +126,11 @@ class SegmentationNet(nn.Module):
         num_classes: N + 1 (background is class 0).
 
     forward(rgb (B, 3, H, W) float in [0, 1]) → dict:
-        ``logits`` (B, N+1, H, W); ``feat`` (B, feat_channels, H, W), the ``final`` features;
-        ``taps`` list of (B, C_s, ⌈H/s⌉, ⌈W/s⌉) for s in ``cfg.taps`` (8: PSP output, 4, 2: the
-        upsampling stages, 1: ``feat``); ``tap_channels`` is the matching list of C_s.
+        ``logits`` (B, N+1, H, W); ``feat`` (B, feat_channels, H/h, W/h) with h = ``head_stride``,
+        the ``final`` features; ``taps`` list of (B, C_s, ⌈H/s⌉, ⌈W/s⌉) for s in ``cfg.taps``
+        (8: PSP output, 4, 2: the upsampling stages, 1: ``feat``, at 1/h); ``tap_channels`` is the
+        matching list of C_s. Every map covers the whole image: sample them with coordinates
+        normalised by the image size (H, W), never by the map's own size.
     """
 
     def __init__(self, cfg: SegConfig, num_classes: int):
@@ -142,10 +144,12 @@ class SegmentationNet(nn.Module):
         u1, u2, u3 = cfg.up_channels
         self.up1 = UpStage(cfg.psp_channels, u1, w[0] if cfg.skip else 0)   # → 1/4
         self.up2 = UpStage(u1, u2, w[0] if cfg.skip else 0)                 # → 1/2
-        self.up3 = UpStage(u2, u3)                                          # → 1/1
+        # → 1/1 (head_stride 2: no third stage, the heads read the 1/2 map)
+        self.up3 = UpStage(u2, u3) if cfg.head_stride == 1 else None
+        c_head = u3 if self.up3 is not None else u2
         self.drop = nn.Dropout2d(cfg.dropout)
-        self.final = nn.Sequential(nn.Conv2d(u3, cfg.feat_channels, 1), nn.ReLU(inplace=True))
-        self.final_seg = nn.Conv2d(u3, num_classes, 1)
+        self.final = nn.Sequential(nn.Conv2d(c_head, cfg.feat_channels, 1), nn.ReLU(inplace=True))
+        self.final_seg = nn.Conv2d(c_head, num_classes, 1)
         by_stride = {8: cfg.psp_channels, 4: u1, 2: u2, 1: cfg.feat_channels}
         for s in cfg.taps:
             if s not in by_stride:
@@ -163,10 +167,13 @@ class SegmentationNet(nn.Module):
         skip = self.cfg.skip
         p4 = self.drop(self.up1(p8, enc["layer1"].shape[-2:], enc["layer1"] if skip else None))
         p2 = self.drop(self.up2(p4, enc["stem"].shape[-2:], enc["stem"] if skip else None))
-        p1 = self.up3(p2, (H, W))
+        p1 = self.up3(p2, (H, W)) if self.up3 is not None else p2
         feat = self.final(p1)
+        logits = self.final_seg(p1)
+        if logits.shape[-2:] != (H, W):
+            logits = F.interpolate(logits, size=(H, W), mode="bilinear", align_corners=False)
         maps = {8: p8, 4: p4, 2: p2, 1: feat}
-        return {"logits": self.final_seg(p1), "feat": feat, "taps": [maps[s] for s in self.cfg.taps],
+        return {"logits": logits, "feat": feat, "taps": [maps[s] for s in self.cfg.taps],
                 "tap_channels": list(self.tap_channels)}
 
 

@@ -63,6 +63,23 @@ def test_default_epochs_come_from_the_profile(kit):
     assert plan.epochs == 1
 
 
+def test_step_budget_of_the_profile_reaches_the_key_and_the_train_command(kit):
+    from sphpose_cli.ablation.runner import train_argv
+    from sphpose_cli.ablation.suites import ABLATION_MAX_STEPS
+
+    be = kit.FakeBackend(epochs=30)
+    small = P.build_plan(["matching"], "small", Path("d"), 0, be, True, fingerprint="fp")
+    assert small.max_steps == ABLATION_MAX_STEPS["small"] > 0
+    run = next(iter(small.runs.values()))
+    argv = train_argv(small, run, Path("r"), ["sphpose"], resume=False)
+    assert argv[argv.index("--max-steps") + 1] == str(small.max_steps)
+    whole = P.build_plan(["matching"], "small", Path("d"), 0, be, True, fingerprint="fp", max_steps=0)
+    assert whole.max_steps is None and "--max-steps" not in train_argv(whole, next(iter(whole.runs.values())),
+                                                                       Path("r"), ["sphpose"], resume=False)
+    assert set(small.runs).isdisjoint(whole.runs)  # the budget is part of the cache key
+    assert P.build_plan(["matching"], "mini", Path("d"), 0, be, True, fingerprint="fp").max_steps is None
+
+
 def test_data_fingerprint_tracks_the_manifest(tmp_path):
     (tmp_path / "models").mkdir()
     (tmp_path / "models" / "models_info.json").write_text("{}")

@@ -97,6 +97,29 @@ def test_resume_is_bit_for_bit(toy_data, tmp_path, factory, kill_at):
     assert [r["loss"] for r in la] == [r["loss"] for r in lb]
 
 
+def test_max_steps_cuts_the_last_epoch_and_spans_the_schedule(toy_data, tmp_path, factory):
+    """train.max_steps=5 over 3 epochs of 3 steps: 5 steps, epoch 2 cut after 2 of its steps and
+    marked last (validated, checkpointed), the cosine schedule spanning 5 steps not 9."""
+    from sphpose_cli.config import load_config
+
+    events = []
+    over = SET + ["train.max_steps=5"]
+    res = run_train(_opts(toy_data, tmp_path / "r", overrides=over), events.append, factory)
+    assert res.status == "finished" and res.global_step == 5 and res.epoch == 2
+    assert events[0]["total_steps"] == 5
+    recs = read_metrics(tmp_path / "r" / "metrics.jsonl")
+    steps = [r for r in recs if r["event"] == "step"]
+    assert [r["global_step"] for r in steps] == [1, 2, 3, 4, 5]
+    assert [r["epoch"] for r in recs if r["event"] == "epoch"] == [1, 2]
+    base_lr = load_config("mini", overrides=over).train.lr
+    assert steps[-1]["lr"] == pytest.approx(base_lr * lr_factor(5, 5, 2))  # the cosine's end: 5 %
+    ck = load_checkpoint(tmp_path / "r" / "checkpoints" / "latest.pt")
+    assert (ck["epoch"], ck["global_step"]) == (2, 5)
+    # a budget above the epochs' total changes nothing
+    res = run_train(_opts(toy_data, tmp_path / "big", overrides=SET + ["train.max_steps=100"], epochs=1), None, factory)
+    assert res.global_step == 3
+
+
 def test_stop_after_steps_then_resume_with_workers(toy_data, tmp_path, factory):
     run_train(_opts(toy_data, tmp_path / "a", epochs=2, workers=2), None, factory)
     res = run_train(_opts(toy_data, tmp_path / "b", epochs=2, workers=2, stop_after_steps=2), None, factory)

@@ -22,10 +22,13 @@ def test_paper_profile_is_the_papers_configuration():
 
 def test_profiles_scale_down():
     mini, small, paper = (profile_config(p) for p in PROFILES)
-    assert mini.seg.widths[3] < small.seg.widths[3] < paper.seg.widths[3]
+    # small keeps mini's encoder widths (its images have 4x the pixels; the step budget of the
+    # ablation suite is what decides, docs/network.md "Profiles"), with heads at 1/2
+    assert mini.seg.widths[3] <= small.seg.widths[3] < paper.seg.widths[3]
+    assert (mini.seg.head_stride, small.seg.head_stride, paper.seg.head_stride) == (1, 2, 1)
     assert mini.graph.grid_size < small.graph.grid_size < paper.graph.grid_size
     assert mini.model.crop_size < small.model.crop_size < paper.model.crop_size
-    assert mini.sphere.lmax < paper.sphere.lmax
+    assert mini.sphere.lmax < small.sphere.lmax < paper.sphere.lmax
 
 
 def test_overrides_are_typed_by_field():

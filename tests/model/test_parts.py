@@ -32,6 +32,18 @@ def test_crop_of_a_ramp_is_the_ramp():
     assert torch.allclose(c[0, 1, :, 0], torch.tensor([3.5, 4.5, 5.5, 6.5]))
 
 
+def test_crop_of_a_half_resolution_map_addresses_image_pixels():
+    """A (h, w) = (H/2, W/2) map of the same image, cropped with image_hw=(H, W), gives the
+    full-resolution crop: the linear ramps u, v are reproduced exactly away from the border."""
+    H, W = 24, 32
+    u_half = (2 * torch.arange(W // 2, dtype=torch.float32) + 0.5).expand(H // 2, W // 2)   # centres 0.5, 2.5, ...
+    v_half = (2 * torch.arange(H // 2, dtype=torch.float32) + 0.5)[:, None].expand(H // 2, W // 2)
+    box = torch.tensor([[15.0, 11.0, 8.0]])
+    c = I.crop_maps(torch.stack([u_half, v_half])[None], torch.tensor([0]), box, 4, image_hw=(H, W))
+    assert torch.allclose(c[0, 0, 0], torch.tensor([12.0, 14.0, 16.0, 18.0]), atol=1e-5)
+    assert torch.allclose(c[0, 1, :, 0], torch.tensor([8.0, 10.0, 12.0, 14.0]), atol=1e-5)
+
+
 def test_ray_rotation_turns_the_axis_onto_the_ray():
     K = torch.tensor([[100.0, 0, 32], [0, 120.0, 24], [0, 0, 1]]).expand(3, 3, 3)
     uv = torch.tensor([[32.0, 24.0], [80.0, 3.0], [0.0, 40.0]])

@@ -27,6 +27,19 @@ def test_shapes_and_taps(H, W):
     assert [t.shape[1] for t in out["taps"]] == [16, 12, 10, 5]
 
 
+def test_head_stride_2_heads_at_half_resolution_logits_full():
+    cfg = SegConfig(widths=(8, 8, 16, 16), psp_channels=16, psp_bins=(1, 2), up_channels=(12, 10, 6),
+                    feat_channels=5, taps=(4, 2, 1), head_stride=2)
+    net = SegmentationNet(cfg, num_classes=4).eval()
+    assert net.up3 is None
+    out = net(torch.rand(2, 3, 47, 61))
+    assert out["logits"].shape == (2, 4, 47, 61)
+    assert out["feat"].shape == (2, 5, 24, 31)
+    assert [tuple(t.shape[1:]) for t in out["taps"]] == [(12, 12, 16), (10, 24, 31), (5, 24, 31)]
+    with pytest.raises(Exception, match="head_stride"):
+        SegConfig(head_stride=4)
+
+
 def test_tap_subset_and_no_skip():
     cfg = SegConfig(widths=(8, 8, 16, 16), psp_channels=16, up_channels=(8, 8, 8), feat_channels=4,
                     taps=(4, 1), skip=False)

@@ -75,7 +75,8 @@ class SphereConfig:
         profiles = {
             "mini": dict(lmax=4, proj_channels=16, proj_bandwidth=8, s2_channels=8,
                          so3_channels=(8, 8, 8, 1), point_size=16, mlp_hidden=64),
-            "small": dict(lmax=6),
+            "small": dict(lmax=6, proj_channels=16, s2_channels=12, so3_channels=(12, 12, 12, 1),
+                          act_grid=14),
             "paper": dict(lmax=10, proj_bandwidth=24, s2_channels=32, so3_channels=(32, 32, 32, 1)),
         }
         if name not in profiles:
