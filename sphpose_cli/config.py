@@ -477,6 +477,41 @@ def load_config(profile: str | None = "mini", config_file: str | Path | None = N
     return config_from_dict(given)
 
 
+#: keys ``sphpose infer --set`` may change on a trained run: read after the weights (masks,
+#: graph initialisation, voting, fitting, ICP, the coarse/refined read-out); no parameter's shape
+#: or meaning depends on them.
+INFERENCE_KEYS = frozenset({
+    "model.refine", "model.icp", "model.oracle_masks", "model.use_depth", "model.mask_depth_band",
+    "model.min_mask_px", "model.t_from_centre", "model.sampler",
+    "graph.use_icp", "graph.icp_max_corr_m", "graph.icp_max_iter", "graph.vote_bandwidth_m",
+    "graph.vote_cap", "graph.vote_seeds", "graph.vote_max_iter", "graph.fit_inlier_m",
+    "graph.pnp_reproj_px", "graph.pnp_max_depth_ratio", "graph.mean_depth_m", "graph.eval_seed",
+    "graph.num_samples", "graph.poisson_candidates"})
+
+
+def with_inference_overrides(cfg: Config, overrides: list[str] | tuple[str, ...]) -> Config:
+    """A copy of a trained run's ``cfg`` with inference-time ``--set`` overrides applied.
+
+    Args:
+        cfg: the run's config; overrides: ``["model.icp=true", "graph.vote_cap=2000"]``.
+    Raises:
+        SphposeError: a malformed override, an unknown key, or a key outside
+            :data:`INFERENCE_KEYS` (it would change the trained network: train another run).
+    """
+    d = config_to_dict(cfg)
+    for text in overrides:
+        k, v = parse_override(text)
+        _check_path(k)
+        if k not in INFERENCE_KEYS:
+            raise SphposeError(f"--set {k}: not an inference-time key (it changes the trained network; "
+                               f"train a run with it instead). Inference-time keys: {', '.join(sorted(INFERENCE_KEYS))}")
+        _set(d, k, v)
+        for a, b in LINKS:  # both sides of a mirrored switch, so the one set here wins
+            if k in (a, b):
+                _set(d, b if k == a else a, v)
+    return config_from_dict(d)
+
+
 def _check_path(dotted: str) -> None:
     parts = dotted.split(".")
     if len(parts) != 2 or not all(parts):

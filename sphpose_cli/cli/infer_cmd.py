@@ -25,6 +25,9 @@ def infer_cmd(
     split: Annotated[str, typer.Option("--split", help="BOP split folder (split mode).")] = "test",
     oracle_masks: Annotated[bool, typer.Option("--oracle-masks", help="Use GT masks (split mode).")] = False,
     device: Annotated[str, typer.Option("--device", help="cpu | cuda.")] = "cpu",
+    set_: Annotated[Optional[list[str]], typer.Option("--set", help="Inference-time override key=value, "
+                                                      "e.g. model.icp=true, model.refine=false, "
+                                                      "model.use_depth=false (repeatable).")] = None,
 ) -> None:
     """Estimate poses with a trained run: one frame (--rgb, --K) or a whole split (--data)."""
     if (rgb is None) == (data is None):
@@ -34,7 +37,7 @@ def infer_cmd(
     from sphpose_cli.engine.infer import infer_frame, infer_split, load_run, parse_K
 
     Kmat = parse_K(K) if K is not None else None
-    loaded = load_run(run, device=device)
+    loaded = load_run(run, device=device, overrides=list(set_ or []))
     if oracle_masks:
         loaded.cfg.model.oracle_masks = True
     if rgb is not None:

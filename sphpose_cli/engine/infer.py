@@ -43,11 +43,16 @@ class FramePrediction:
     seconds: float
 
 
-def load_run(run_dir: str | Path, device: str = "cpu", factory=None, checkpoint: str | None = None) -> LoadedRun:
+def load_run(run_dir: str | Path, device: str = "cpu", factory=None, checkpoint: str | None = None,
+             overrides: Sequence[str] = ()) -> LoadedRun:
     """Rebuild a trained network from a run folder.
 
+    Args:
+        overrides: inference-time ``key=value`` changes (``config.INFERENCE_KEYS``), applied
+            after the network is built from the run's own config and weights.
     Raises:
-        InputError: no run folder / config.json / checkpoint; SphposeError: unreadable checkpoint.
+        InputError: no run folder / config.json / checkpoint; SphposeError: unreadable checkpoint,
+            or an override that is not inference-time.
     """
     from sphpose_cli.engine.checkpoint import load_checkpoint
     from sphpose_cli.engine.runconfig import default_factory, read_run_config
@@ -67,6 +72,11 @@ def load_run(run_dir: str | Path, device: str = "cpu", factory=None, checkpoint:
         (p for p in (ck_dir / "best.pt", ck_dir / "latest.pt") if p.is_file()), ck_dir / "best.pt")
     ck = load_checkpoint(path)
     cfg = fx.config_from_dict(ck.get("config", cfg_dict))
+    infer_cfg = None
+    if overrides:
+        from sphpose_cli.config import with_inference_overrides
+
+        infer_cfg = with_inference_overrides(cfg, list(overrides))  # checked before the model is built
     meta = fx.meta_from_dict(ck["meta"])
     torch.manual_seed(0)
     model = fx.build_model(cfg, meta)
@@ -79,6 +89,9 @@ def load_run(run_dir: str | Path, device: str = "cpu", factory=None, checkpoint:
         raise SphposeError("--device cuda: no CUDA GPU is available here (use --device cpu)")
     dev = torch.device(device)
     model.to(dev).eval()
+    if infer_cfg is not None:
+        infer_cfg.data.image_size = cfg.data.image_size
+        model.cfg = cfg = infer_cfg
     return LoadedRun(model, cfg, meta, path, dev, info)
 
 

@@ -325,10 +325,26 @@ class PoseNet(nn.Module):
         return results
 
     def _final_pose(self, out: dict, i: int, o: dict, K: np.ndarray, depth_np) -> tuple[np.ndarray, np.ndarray]:
+        """(R_m2c (3, 3), t_m2c (3,) metres) of object ``i``.
+
+        ``model.refine=false``: the coarse rotation with the baseline head's translation when the
+        network has one (trained with refine off); a network trained with refinement and
+        inferred with ``--set model.refine=false`` has no baseline head, so the coarse rotation
+        keeps the refined pose's object centre (only the rotation differs from the refined row).
+        """
+        if not self.cfg.model.refine:
+            R_c = _np(out["R_coarse"][i])
+            if "base_t" in out:
+                return R_c, _np(out["base_t"][i])
+            R, t = self._refined_pose(out, i, o, K, depth_np, icp_ok=False)
+            c = self.kp_model[o["cls"] - 1, -1].cpu().double().numpy()     # the model's centre keypoint
+            return R_c, R @ c + t - R_c @ c
+        return self._refined_pose(out, i, o, K, depth_np)
+
+    def _refined_pose(self, out: dict, i: int, o: dict, K: np.ndarray, depth_np,
+                      icp_ok: bool = True) -> tuple[np.ndarray, np.ndarray]:
         m, g = self.cfg.model, self.cfg.graph
         ci = o["cls"] - 1
-        if not m.refine:
-            return _np(out["R_coarse"][i]), _np(out["base_t"][i])
         if "heads" not in out:                       # cnn × parameter: the baseline is the pose
             return _np(out["base_R"][i]), _np(out["base_t"][i])
         h = {k: (None if v is None else v[i]) for k, v in out["heads"].items()}
@@ -351,7 +367,7 @@ class PoseNet(nn.Module):
                                     g.pnp_max_depth_ratio)
         except SphposeError:                         # PnP found no consensus: keep the coarse R
             R, t = _np(out["R_coarse"][i]).astype(np.float64), kp_cam[-1]
-        if m.icp and depth_np is not None:
+        if icp_ok and m.icp and depth_np is not None:
             from sphpose_cli.geometry.camera import depth_to_points
 
             obs, _ = depth_to_points(depth_np[o["b"]], K, o["mask"])

@@ -126,3 +126,32 @@ def test_batched_decoder_equals_per_object_decoder(tiny):
         ref = net.decoder([t[b:b + 1] for t in seg["taps"]], (48, 64), graphs[i], sph[i])
         for k in ("vertices", "kp_offsets", "uv", "centre", "params"):
             assert torch.allclose(out[k][i], ref[k], atol=1e-5), k
+
+
+def test_refine_off_at_inference_keeps_the_refined_centre(tiny):
+    """A refined network inferred with ``model.refine=false`` (``sphpose infer --set``): the
+    rotation is the coarse one, the model's centre keypoint stays where the refined pose put it."""
+    from sphpose_cli.config import with_inference_overrides
+
+    net, batch, _ = _train_step(tiny, [])
+    assert net.baseline is None
+    net.cfg.model.oracle_masks = True
+    refined = net.predict(batch["rgb"], batch["depth"], batch["K"], batch["instances"])
+    net.cfg = with_inference_overrides(net.cfg, ["model.refine=false"])
+    coarse = net.predict(batch["rgb"], batch["depth"], batch["K"], batch["instances"])
+    for dr, dc in zip(refined[0], coarse[0]):
+        assert np.allclose(dc.R_m2c, dr.R_coarse) and not np.allclose(dc.R_m2c, dr.R_m2c)
+        c = net.kp_model[net.meta.obj_ids.index(dr.obj_id), -1].double().numpy()
+        assert np.allclose(dc.R_m2c @ c + dc.t_m2c, dr.R_m2c @ c + dr.t_m2c, atol=1e-9)
+
+
+def test_inference_overrides_refuse_training_keys(tiny):
+    from sphpose_cli.config import with_inference_overrides
+    from sphpose_cli.errors import SphposeError
+
+    cfg = tiny.config()
+    icp = with_inference_overrides(cfg, ["model.icp=true", "graph.vote_cap=77"])
+    assert icp.model.icp and icp.graph.use_icp and icp.graph.vote_cap == 77 and not cfg.model.icp
+    for bad in ("sphere.grid=60", "seg.widths=8,8,8,8", "model.matching=closest"):
+        with pytest.raises(SphposeError, match="not an inference-time key"):
+            with_inference_overrides(cfg, [bad])
