@@ -139,3 +139,17 @@ def test_interrupt_then_resume_via_cli(toy_data, tmp_path, toy_engine):
     assert "already holds a run" in _err(r)
     r = runner.invoke(app, args + ["--resume"])
     assert r.exit_code == 0 and "trained 4 steps" in _out(r), r.output
+
+
+def test_infer_set_takes_inference_keys_only(trained, toy_data, tmp_path):
+    out = tmp_path / "p.csv"
+    base = ["infer", "--run", str(trained), "--data", str(toy_data), "--out", str(out), "--oracle-masks"]
+    r = runner.invoke(app, base + ["--set", "model.icp=true", "--set", "graph.vote_cap=50"])
+    assert r.exit_code == 0, r.output
+    assert len(read_bop_csv(out)) == 6
+    out.unlink()
+    text = _err(runner.invoke(app, base + ["--set", "sphere.grid=60"]))
+    assert "--set sphere.grid: not an inference-time key" in text
+    text = _err(runner.invoke(app, base + ["--set", "model.icp"]))
+    assert "key=value" in text
+    assert not out.exists()
