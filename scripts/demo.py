@@ -24,6 +24,7 @@ _SUFFIX = "demo-quick" if QUICK_EPOCHS else "demo"
 RUN = ROOT / "runs" / _SUFFIX
 RES = ROOT / "results" / _SUFFIX
 PREDS = RES / "predictions.csv"
+ICP = RES / "icp"  # the same run inferred with `--set model.icp=true` (ICP against the depth)
 SPHPOSE = [sys.executable, "-m", "sphpose_cli"]
 
 
@@ -67,6 +68,19 @@ def first_test_frame() -> tuple[Path, Path, str, float]:
     return rgb, scene / "depth" / f"{int(im):06d}.png", f"{K[0]},{K[4]},{K[2]},{K[5]}", float(s)
 
 
+def _all_row(table: Path) -> tuple[str, str] | None:
+    """(ADD-S AUC, ADD(-S) AUC) of the ALL row of a ``table_ycb.csv``, as written."""
+    import csv
+
+    if not table.is_file():
+        return None
+    with table.open() as f:
+        for row in csv.DictReader(f):
+            if row.get("object") == "ALL":
+                return row.get("auc_adds", ""), row.get("auc_add_or_s", "")
+    return None
+
+
 def steps():
     def prepare():
         if (DATA / "dataset.json").is_file():
@@ -91,6 +105,14 @@ def steps():
         sh(["eval", "--data", DATA, "--predictions", PREDS, "--split", "test", "--table", "ycb", "--out", RES,
             "--name", "sphpose mini (demo)"])
 
+    def icp():
+        preds = ICP / "predictions.csv"
+        if newer(ICP / "table_ycb.csv", RUN / "checkpoints" / "best.pt"):
+            return "skipped (the ICP table is newer than the checkpoint)"
+        sh(["infer", "--run", RUN, "--data", DATA, "--split", "test", "--out", preds, "--set", "model.icp=true"])
+        sh(["eval", "--data", DATA, "--predictions", preds, "--split", "test", "--table", "ycb", "--out", ICP,
+            "--name", "sphpose mini + ICP (demo)"])
+
     def overlay():
         out = RES / "overlay.png"
         if newer(out, RUN / "checkpoints" / "best.pt"):
@@ -103,7 +125,7 @@ def steps():
 
     return [("render the mini synthetic dataset", prepare), ("train the mini profile", train),
             ("infer the test split", infer), ("score it (YCB-Video table)", evaluate),
-            ("draw one overlay", overlay)]
+            ("the same with ICP refinement (--set model.icp=true)", icp), ("draw one overlay", overlay)]
 
 
 def main() -> int:
@@ -113,8 +135,9 @@ def main() -> int:
     RES.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
     timings = []
-    for i, (name, fn) in enumerate(steps(), 1):
-        print(f"[{i}/5] {name}", flush=True)
+    todo = steps()
+    for i, (name, fn) in enumerate(todo, 1):
+        print(f"[{i}/{len(todo)}] {name}", flush=True)
         t0 = time.perf_counter()
         note = fn()
         dt = time.perf_counter() - t0
@@ -123,6 +146,10 @@ def main() -> int:
     md = RES / "table_ycb.md"
     print()
     print(md.read_text() if md.is_file() else (RES / "table_ycb.csv").read_text())
+    icp_all = _all_row(ICP / "table_ycb.csv")
+    if icp_all:
+        print(f"with ICP (--set model.icp=true): ALL ADD-S AUC {icp_all[0]}, ADD(-S) AUC {icp_all[1]} "
+              f"({(ICP / 'table_ycb.md').relative_to(ROOT)})")
     print("step times: " + "; ".join(f"{n}: {dt:.0f} s" for n, dt, _ in timings))
     print(f"demo done in {time.perf_counter() - t_all:.0f} s — {RES.relative_to(ROOT)}/ (table_ycb.*, plots, overlay.png)")
     return 0
