@@ -120,7 +120,7 @@ def _footer_md(footer: Footer, rows: list[Row]) -> list[str]:
     out = ["", "## Provenance", "",
            f"- profile `{footer.profile}`, dataset `{footer.data}`"
            + (f" ({footer.dataset_name})" if footer.dataset_name else "")
-           + f", seed {footer.seed}, {footer.epochs} training epochs per run"
+           + f", seed {footer.seed}, {footer.epochs} training epoch{'s' if footer.epochs != 1 else ''} per run"
            + (f", cut at {footer.max_steps} steps (`train.max_steps`, the LR schedule spans them)"
               if footer.max_steps else ""),
            f"- runs cached under `{footer.runs_root}/<run>/`; inference-time switches "
