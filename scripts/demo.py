@@ -148,7 +148,8 @@ def main() -> int:
     print(md.read_text() if md.is_file() else (RES / "table_ycb.csv").read_text())
     icp_all = _all_row(ICP / "table_ycb.csv")
     if icp_all:
-        print(f"with ICP (--set model.icp=true): ALL ADD-S AUC {icp_all[0]}, ADD(-S) AUC {icp_all[1]} "
+        print(f"with ICP (--set model.icp=true): ALL ADD-S AUC {float(icp_all[0]):.1f}, "
+              f"ADD(-S) AUC {float(icp_all[1]):.1f} "
               f"({(ICP / 'table_ycb.md').relative_to(ROOT)})")
     print("step times: " + "; ".join(f"{n}: {dt:.0f} s" for n, dt, _ in timings))
     print(f"demo done in {time.perf_counter() - t_all:.0f} s — {RES.relative_to(ROOT)}/ (table_ycb.*, plots, overlay.png)")
