@@ -215,16 +215,15 @@ SUITE_NAMES: tuple[str, ...] = (*SUITES, "mnist")
 
 #: training epochs of an ablation run as a fraction of the profile's default epochs
 #: (``cfg.train.epochs``: mini 14, small 30), sized from measured step times so that the 12
-#: distinct trainings fit the issue's budgets on 2 cores (arithmetic in docs/ablations.md):
-#: mini 0.4 x 14 = 6 epochs (~280 steps of ~0.64 s, two 1-thread jobs) ~ 20 min. small cannot
-#: fit 90 min at the measured network speed even at one epoch (docs/ablations.md says what
-#: would); it gets one epoch. ``--epochs`` overrides.
+#: distinct trainings fit the issue's budgets on 2 cores (measurements in docs/ablations.md):
+#: mini 0.4 x 14 = 6 epochs (~280 steps of ~0.64 s, two 1-thread jobs, ~25 min in all); small
+#: one epoch, cut by :data:`ABLATION_MAX_STEPS`. ``--epochs`` overrides.
 EPOCH_SCALE: dict[str, float] = {"mini": 0.4, "small": 1 / 30, "paper": 1.0}
 
 
 #: step budget of one ablation training per profile (``train.max_steps``; the LR schedule spans
-#: it), sized so that the 13 trainings fit the issue's 90 minutes at ``small`` on 2 cores
-#: (arithmetic in docs/ablations.md). None: whole epochs. ``--max-steps`` overrides.
+#: it): small 300 steps (of its 372-step epoch) put the whole small suite at 62 min on 2 cores
+#: (docs/ablations.md, "Budget"; the issue allows 90). None: whole epochs. ``--max-steps`` overrides.
 ABLATION_MAX_STEPS: dict[str, int | None] = {"mini": None, "small": 300, "paper": None}
 
 
