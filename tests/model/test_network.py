@@ -155,3 +155,12 @@ def test_inference_overrides_refuse_training_keys(tiny):
     for bad in ("sphere.grid=60", "seg.widths=8,8,8,8", "model.matching=closest"):
         with pytest.raises(SphposeError, match="not an inference-time key"):
             with_inference_overrides(cfg, [bad])
+
+
+def test_every_inference_key_is_a_config_field():
+    from sphpose_cli.config import INFERENCE_KEYS, config_to_dict, profile_config
+
+    d = config_to_dict(profile_config("paper"))
+    for key in INFERENCE_KEYS:
+        sect, name = key.split(".")
+        assert name in d[sect], key
