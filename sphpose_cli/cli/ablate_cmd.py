@@ -26,7 +26,8 @@ def ablate_cmd(
     epochs: Optional[int] = typer.Option(None, "--epochs", min=1, help="Training epochs per run; "
                                          "default: the profile's epochs × the ablation scale."),
     max_steps: Optional[int] = typer.Option(None, "--max-steps", min=0, help="Step budget per "
-                                            "training; default: the profile's (small 300), 0: whole epochs."),
+                                            "training; default: the profile's budget (ablation.suites.ABLATION_MAX_STEPS; "
+                                            "the table footer names it), 0: whole epochs."),
     device: Optional[str] = typer.Option(None, "--device", help="Passed to sphpose train."),
 ) -> None:
     """Reproduce the paper's ablation tables into OUT/<table>.csv and .md (cached runs)."""
