@@ -31,13 +31,14 @@ def one(profile: str, G: int, batch: int, repeat: int, threads: int, cache: str)
     torch.set_num_threads(threads)
     torch.manual_seed(0)
     cfg = SphereConfig.for_profile(profile, grid=G)
+    c_in = 128  # crop feature channels (the paper's seg.feat_channels)
     t0 = time.perf_counter()
-    head = build_rotation_head(cfg, cfg.in_channels)
+    head = build_rotation_head(cfg, c_in)
     build_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    build_rotation_head(cfg, cfg.in_channels)
+    build_rotation_head(cfg, c_in)
     warm_s = time.perf_counter() - t0
-    feat, R = torch.randn(batch, cfg.in_channels, 32, 32), o3.rand_matrix(batch)
+    feat, R = torch.randn(batch, c_in, 32, 32), o3.rand_matrix(batch)
     times, cpu = [], []
     for _ in range(repeat + 1):  # first is warm-up
         t0, c0 = time.perf_counter(), time.process_time()

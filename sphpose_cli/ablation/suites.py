@@ -24,12 +24,12 @@ from dataclasses import dataclass, field
 
 #: logical switch -> dotted key of ``sphpose_cli.config`` (contract of issue #7).
 KEYS: dict[str, str] = {
-    "rotation_head": "model.rotation_head",  # "sphere" | "mlp"
+    "rotation_head": "sphere.head",          # "sphere" | "mlp"
     "grid": "sphere.grid",                   # G: samples per Euler angle (10, 20, 60, 120)
     "use_sphere": "model.use_sphere",        # spherical learning branch on/off
     "regression": "model.regression",        # "graph" | "cnn"
     "target": "model.target",                # "keypoints" | "parameter"
-    "matching": "model.matching",            # "bipartite" | "closest"
+    "matching": "graph.matching",            # "bipartite" | "closest"
     "use_depth": "model.use_depth",          # graph initialised from depth, else the plane
     "refine": "model.refine",                # refined pose, else the coarse rotation
 }

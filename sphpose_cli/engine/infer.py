@@ -14,21 +14,25 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
 
 import numpy as np
 import torch
 
 from sphpose_cli.errors import InputError, SphposeError
 
+if TYPE_CHECKING:
+    from sphpose_cli.config import Config
+    from sphpose_cli.engine.runconfig import Factory, PoseModel, RunMeta
+
 
 @dataclass
 class LoadedRun:
     """A network ready for inference: model (eval mode), cfg, meta, the checkpoint file."""
 
-    model: torch.nn.Module
-    cfg: object
-    meta: object
+    model: PoseModel
+    cfg: Config
+    meta: RunMeta
     checkpoint: Path
     device: torch.device
     info: dict = field(default_factory=dict)
@@ -43,7 +47,7 @@ class FramePrediction:
     seconds: float
 
 
-def load_run(run_dir: str | Path, device: str = "cpu", factory=None, checkpoint: str | None = None,
+def load_run(run_dir: str | Path, device: str = "cpu", factory: Factory | None = None, checkpoint: str | None = None,
              overrides: Sequence[str] = ()) -> LoadedRun:
     """Rebuild a trained network from a run folder.
 
@@ -55,8 +59,10 @@ def load_run(run_dir: str | Path, device: str = "cpu", factory=None, checkpoint:
             or an override that is not inference-time.
     """
     from sphpose_cli.engine.checkpoint import load_checkpoint
+    from sphpose_cli.config import check_device
     from sphpose_cli.engine.runconfig import default_factory, read_run_config
 
+    check_device(device)
     fx = factory or default_factory()
     run_dir = Path(run_dir)
     if not run_dir.is_dir():

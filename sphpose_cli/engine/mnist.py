@@ -9,7 +9,7 @@ SO(3) grid (the paper's choice, not s2cnn's integration), BatchNorm and a linear
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict
 from pathlib import Path
 from typing import Callable
 
@@ -17,47 +17,13 @@ import numpy as np
 import torch
 from torch import nn
 
+from sphpose_cli.config import MnistConfig
 from sphpose_cli.model.sphere import digits
 from sphpose_cli.model.sphere.fourier import SO3Fourier
 from sphpose_cli.model.sphere.layers import S2Conv, SO3Act, SO3Conv
 
 PAPER = {"flat": (0.98, 0.17, 0.10), "spherical": (0.97, 0.93, 0.90)}
 Progress = Callable[[str, int, int], None]
-
-
-@dataclass
-class MnistConfig:
-    """Experiment settings; :meth:`for_profile` gives mini / small / paper."""
-
-    profile: str = "small"
-    lmax: int = 6
-    sphere_epochs: int = 5
-    flat_epochs: int = 10
-    n_train: int = 0  # 0: all
-    n_test: int = 0
-    batch: int = 32
-    sphere_lr: float = 3e-3
-    flat_lr: float = 1e-3
-    s2_channels: int = 16
-    so3_channels: int = 32
-    act_grid: int = 0  # SO(3) grid of the ReLU (0: 3 lmax)
-    pool_grid: int = 0  # SO(3) grid of the max-pool (0: the ReLU's grid)
-    coeff_bandwidth: int = 32  # DH b of the fine grid the coefficients are computed on
-    flat_bandwidth: int = 16  # the flat CNN sees the (2b x 2b) equirectangular grid
-    seed: int = 0
-
-    @classmethod
-    def for_profile(cls, name: str, **overrides) -> "MnistConfig":
-        profiles = {
-            "mini": dict(lmax=4, sphere_epochs=4, flat_epochs=5, n_train=500, n_test=200, s2_channels=8,
-                         so3_channels=16),
-            "small": dict(),
-            "paper": dict(lmax=8, sphere_epochs=15, flat_epochs=15),
-        }
-        if name not in profiles:
-            raise ValueError(f"unknown profile {name!r}; expected mini, small or paper")
-        given = {k: v for k, v in overrides.items() if v is not None}
-        return replace(cls(profile=name), **{**profiles[name], **given})
 
 
 class FlatCNN(nn.Module):

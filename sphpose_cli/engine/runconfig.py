@@ -1,8 +1,10 @@
 """What a run is built from: the config, the dataset meta and the model (one seam for tests).
 
 :class:`Factory` bundles the functions of ``sphpose_cli.config``, ``sphpose_cli.model.meta`` and
-``sphpose_cli.model.network`` that the engine calls; :func:`default_factory` imports the real ones.
-Tests pass a factory with a tiny stand-in network so the engine is tested on its own.
+``sphpose_cli.model.network`` that the engine calls; :func:`default_factory` gives the real ones
+(``build_model`` = :func:`sphpose_cli.model.network.build_model` → ``PoseNet``). Tests pass a
+factory with a tiny stand-in network so the engine is tested on its own. :class:`PoseModel` and
+:class:`RunMeta` are what the engine uses of the network and of the dataset meta.
 """
 
 from __future__ import annotations
@@ -10,30 +12,74 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Protocol, Sequence, runtime_checkable
 
+from sphpose_cli.config import RUN_KEYS, Config
 from sphpose_cli.errors import InputError, SphposeError
 
-# Keys of config.json that describe the run, not the config tree (config.META_KEYS ignores them).
-RUN_KEYS = ("world_size", "config_hash", "sphpose_version")
+if TYPE_CHECKING:   # annotations only: importing this module stays cheap (no torch)
+    import numpy as np
+    import torch
+
+    from sphpose_cli.data.bop import BopDataset
+    from sphpose_cli.model.network import Detection
+
 # Config keys that may change on --resume (they do not change the numbers, or extend the run).
 RESUMABLE_KEYS = ("train.epochs", "data.workers", "train.log_every", "data.image_size")
 
 
-@dataclass
-class Factory:
-    """load_config(profile, config_file, overrides) -> cfg; config_to_dict(cfg) -> dict;
-    config_from_dict(d) -> cfg; config_hash(cfg) -> str; make_meta(ds, cfg) -> meta; meta_from_dict(d) -> meta;
-    build_model(cfg, meta) -> torch.nn.Module (``forward(batch)`` → dict with "loss",
-    ``predict(rgb, depth, K, gt_instances=None)`` → per image a list of Detection)."""
+@runtime_checkable
+class RunMeta(Protocol):
+    """The dataset facts a run keeps in its checkpoint (:class:`sphpose_cli.model.meta.DatasetMeta`):
+    obj_ids / names per object, model_points obj_id → (N, 3) metres, diameters_m, image_size (W, H)."""
 
-    load_config: Callable[..., Any]
-    config_to_dict: Callable[[Any], dict]
-    config_from_dict: Callable[[dict], Any]
-    config_hash: Callable[[Any], str]
-    make_meta: Callable[[Any, Any], Any]
-    meta_from_dict: Callable[[dict], Any]
-    build_model: Callable[[Any, Any], Any]
+    obj_ids: list[int]
+    names: list[str]
+    model_points: dict[int, np.ndarray]
+    diameters_m: dict[int, float]
+    image_size: tuple[int, int]
+    dataset_name: str
+
+    def to_dict(self) -> dict: ...
+
+
+@runtime_checkable
+class PoseModel(Protocol):
+    """The network the engine trains and runs (:class:`sphpose_cli.model.network.PoseNet`): a
+    ``torch.nn.Module`` whose ``forward(batch)`` returns a dict with a scalar ``"loss"`` and whose
+    ``predict`` gives per image a list of :class:`~sphpose_cli.model.network.Detection`."""
+
+    def __call__(self, batch: dict) -> dict[str, torch.Tensor]: ...
+
+    def predict(self, rgb: torch.Tensor, depth: torch.Tensor | None, K: torch.Tensor,
+                gt_instances: list | None = None) -> list[list[Detection]]:
+        """rgb (B, 3, H, W) float32 [0, 1]; depth (B, 1, H, W) metres or None; K (B, 3, 3)."""
+        ...
+
+    def parameters(self, recurse: bool = True) -> Iterator[torch.nn.Parameter]: ...
+
+    def state_dict(self, *args: Any, **kwargs: Any) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state_dict: dict[str, Any], strict: bool = True, assign: bool = False) -> Any: ...
+
+    def to(self, *args: Any, **kwargs: Any) -> Any: ...
+
+    def train(self, mode: bool = True) -> Any: ...
+
+    def eval(self) -> Any: ...
+
+
+@dataclass(frozen=True)
+class Factory:
+    """The engine's seam: the config functions and what builds the meta and the network."""
+
+    load_config: Callable[[str | None, str | Path | None, Sequence[str]], Config]
+    config_to_dict: Callable[[Config], dict]
+    config_from_dict: Callable[[dict], Config]
+    config_hash: Callable[[Config], str]
+    make_meta: Callable[[BopDataset, Config], RunMeta]
+    meta_from_dict: Callable[[dict], RunMeta]
+    build_model: Callable[[Config, RunMeta], PoseModel]
 
 
 def default_factory() -> Factory:
@@ -42,7 +88,7 @@ def default_factory() -> Factory:
     from sphpose_cli.model import meta as M
     from sphpose_cli.model import network as N
 
-    def make_meta(ds, cfg):
+    def make_meta(ds: BopDataset, cfg: Config) -> M.DatasetMeta:
         return M.DatasetMeta.from_dataset(ds, ds.models_dir / "sphpose_keypoints.json",
                                           num_keypoints=int(cfg.graph.num_keypoints))
 
@@ -63,21 +109,18 @@ def read_run_config(run_dir: str | Path) -> tuple[dict, dict]:
     return d, run
 
 
-def batch_size_of(cfg) -> int:
-    """Per-process batch size: ``cfg.train.batch_size`` (else ``cfg.data.batch_size``)."""
-    for src in (cfg.train, cfg.data):
-        if getattr(src, "batch_size", None):
-            return int(src.batch_size)
-    return 1
+def batch_size_of(cfg: Config) -> int:
+    """Per-process batch size: ``cfg.train.batch_size`` (≥ 1, checked at load)."""
+    return int(cfg.train.batch_size)
 
 
-def workers_of(cfg, override: int | None) -> int:
+def workers_of(cfg: Config, override: int | None) -> int:
     """DataLoader workers: ``--workers`` if given, else ``cfg.data.workers`` (0 = main process)."""
     if override is not None:
         if override < 0:
             raise SphposeError(f"--workers must be >= 0, got {override}")
         return override
-    return int(getattr(cfg.data, "workers", 0) or 0)
+    return int(cfg.data.workers)
 
 
 def diff_configs(a: dict, b: dict, prefix: str = "") -> list[str]:

@@ -27,6 +27,7 @@ from typing import Callable, Sequence
 import numpy as np
 import torch
 
+from sphpose_cli.config import check_device
 from sphpose_cli.data.bop import BopDataset
 from sphpose_cli.data.loader import EpochSampler, PoseDataset, make_loader
 from sphpose_cli.engine import distributed as D
@@ -88,6 +89,7 @@ def lr_factor(step: int, total: int, warmup: int, schedule: str = "cosine") -> f
 
 def resolve_config(opts: TrainOptions, fx: Factory):
     """The config tree from the profile, ``--config`` file, ``--set`` overrides, --epochs/--seed."""
+    check_device(opts.device)
     overrides = list(opts.overrides)
     if opts.epochs is not None:
         overrides.append(f"train.epochs={opts.epochs}")
@@ -162,7 +164,8 @@ class _Trainer:
         if opts.resume and latest.is_file():
             ck = load_checkpoint(latest)
             check_compatible(ck, latest, profile=cfg.profile)
-            changed = [k for k in diff_configs(ck["config"], fx.config_to_dict(cfg)) if k not in RESUMABLE_KEYS]
+            old = fx.config_to_dict(fx.config_from_dict(ck["config"]))   # an older file's keys, as read today
+            changed = [k for k in diff_configs(old, fx.config_to_dict(cfg)) if k not in RESUMABLE_KEYS]
             if changed:
                 raise SphposeError(f"{latest}: --resume with a different config ({', '.join(changed[:4])}); "
                                    "resume with the run's options or train into another --out")

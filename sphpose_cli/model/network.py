@@ -83,7 +83,7 @@ class PoseNet(nn.Module):
         taps = self.seg.tap_channels
         self.decoder = self.point_head = None
         if self.use_graph_stage and m.regression == "graph":
-            self.decoder = GraphDecoder(g, taps, c_sph)
+            self.decoder = GraphDecoder(g, taps, c_sph, param_head=m.target == "parameter")
         elif self.use_graph_stage:
             self.point_head = I.PointHead(sum(taps) + c_sph + 3, g.hidden_dim, 3 + 3 * g.num_voted)
         ids = meta.obj_ids

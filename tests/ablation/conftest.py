@@ -16,8 +16,8 @@ fake = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(fake)
 
 #: defaults of the fake config tree: an override equal to one does not change the hash.
-DEFAULTS = {"sphere.grid": "20", "model.refine": "true", "model.matching": "bipartite",
-            "model.use_depth": "true", "model.use_sphere": "true", "model.rotation_head": "sphere",
+DEFAULTS = {"sphere.grid": "20", "model.refine": "true", "graph.matching": "bipartite",
+            "model.use_depth": "true", "model.use_sphere": "true", "sphere.head": "sphere",
             "model.regression": "graph", "model.target": "keypoints"}
 
 

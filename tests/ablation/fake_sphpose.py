@@ -21,7 +21,7 @@ from pathlib import Path
 
 N_INST = 30
 #: override substring -> error scale (metres); first match wins; default 0.02.
-SCALES = {"rotation_head=mlp": 0.05, "sphere.grid=10": 0.03, "matching=closest": 0.01,
+SCALES = {"sphere.head=mlp": 0.05, "sphere.grid=10": 0.03, "matching=closest": 0.01,
           "refine=false": 0.06, "use_depth=false": 0.08, "target=parameter": 0.07}
 
 

@@ -98,7 +98,7 @@ def test_killed_run_resumes(kit, fake_env, monkeypatch, tmp_path):
 
 
 def test_one_failed_variant_leaves_the_others(kit, fake_env, monkeypatch, tmp_path):
-    monkeypatch.setenv("FAKE_FAIL", "rotation_head=mlp")
+    monkeypatch.setenv("FAKE_FAIL", "sphere.head=mlp")
     with pytest.raises(SphposeError, match="grid/mlp"):
         _run(kit, suites=["grid", "matching"])
     grid = {r["variant"]: r for r in _table(tmp_path / "results" / "ablations" / "grid.csv")}

@@ -37,12 +37,12 @@ def test_every_variant_has_switches_and_the_base_is_shared():
 
 
 @pytest.mark.parametrize("name,train,infer", [
-    ("mlp", ("model.rotation_head=mlp",), ()),
+    ("mlp", ("sphere.head=mlp",), ()),
     ("g120", ("sphere.grid=120",), ()),
     ("direct", ("model.regression=cnn", "model.target=parameter", "model.use_sphere=false"), ()),
     ("coarse", (), ("model.refine=false",)),
     ("plane", ("model.use_depth=false",), ()),
-    ("closest", ("model.matching=closest",), ()),
+    ("closest", ("graph.matching=closest",), ()),
     ("g20", (), ()),
 ])
 def test_variant_overrides(name, train, infer):

@@ -1,4 +1,5 @@
-"""Config tree: profiles, typed overrides, links, files, hash, round trip, errors."""
+"""Config tree: profiles, typed overrides, precedence, files, unknown keys, bad types, old keys,
+round trip, hash."""
 
 from __future__ import annotations
 
@@ -6,17 +7,18 @@ import json
 
 import pytest
 
-from sphpose_cli.config import (PROFILES, config_from_dict, config_hash, config_to_dict, load_config,
-                                profile_config)
+from sphpose_cli.config import (LEGACY_KEYS, PROFILES, Config, config_from_dict, config_hash, config_to_dict,
+                                load_config, profile_config, with_inference_overrides)
 from sphpose_cli.errors import InputError, SphposeError
 
 
 def test_paper_profile_is_the_papers_configuration():
     c = profile_config("paper")
+    assert c == Config()                               # the defaults are the paper's
     assert c.seg.widths == (64, 128, 256, 512) and c.seg.psp_channels == 1024
-    assert c.sphere.grid == 20 and c.sphere.head == "sphere"
+    assert c.sphere.grid == 20 and c.sphere.head == "sphere" and c.sphere.lmax == 10
     assert c.graph.grid_size == 20 and c.graph.hidden_dim == 192 and c.graph.num_unpool == 2
-    assert c.graph.num_keypoints == 8 and c.graph.matching == "bipartite" and not c.graph.use_icp
+    assert c.graph.num_keypoints == 8 and c.graph.matching == "bipartite" and not c.model.icp
     assert (c.loss.w_seg, c.loss.w_kp) == (2.0, 1.0)   # PVN3D's weights
 
 
@@ -33,43 +35,62 @@ def test_profiles_scale_down():
 
 def test_overrides_are_typed_by_field():
     c = load_config("mini", overrides=["train.lr=3e-4", "model.use_depth=false", "seg.widths=8,16,32,64",
-                                       "train.epochs=7", "sphere.grid=60", "data.image_size=160,120"])
+                                       "train.epochs=7", "sphere.grid=60", "data.image_size=160,120",
+                                       "data.image_size=none", "graph.matching=closest", "sphere.head=mlp"])
     assert c.train.lr == pytest.approx(3e-4) and isinstance(c.train.lr, float)
     assert c.model.use_depth is False
     assert c.seg.widths == (8, 16, 32, 64) and c.train.epochs == 7 and c.sphere.grid == 60
-    assert c.data.image_size == (160, 120)
+    assert c.data.image_size is None                  # the last --set of a key wins
+    assert (c.graph.matching, c.sphere.head) == ("closest", "mlp")
+    assert load_config("mini", overrides=["data.image_size=160,120"]).data.image_size == (160, 120)
 
 
-def test_variant_switches_are_mirrored_into_stage_configs():
-    c = load_config("mini", overrides=["model.matching=closest", "model.rotation_head=mlp", "model.icp=true"])
-    assert (c.graph.matching, c.sphere.head, c.graph.use_icp) == ("closest", "mlp", True)
-    c = load_config("mini", overrides=["graph.matching=closest"])       # the stage side works too
-    assert c.model.matching == "closest" and c.graph.matching == "closest"
-    c = load_config("mini", overrides=["model.regression=graph", "model.target=parameter"])
-    assert c.graph.param_head is True
-    assert load_config("mini").graph.param_head is False
+def test_precedence_profile_then_file_then_set(tmp_path):
+    f = tmp_path / "c.yaml"
+    f.write_text("train:\n  lr: 0.01\n  warmup_steps: 5\n")
+    prof = load_config("mini")
+    from_file = load_config("mini", f)
+    both = load_config("mini", f, ["train.lr=0.02"])
+    assert prof.train.lr == 4e-3 and from_file.train.lr == 0.01 and both.train.lr == 0.02
+    assert from_file.train.warmup_steps == both.train.warmup_steps == 5
+    # what neither the file nor --set names keeps the profile's value, not the paper's
+    assert both.train.epochs == prof.train.epochs == 14 != Config().train.epochs
 
 
 @pytest.mark.parametrize("bad, needle", [
-    (["train.lrr=1"], "train.lrr"), (["nosuch.x=1"], "nosuch"), (["lr=1"], "lr"),
-    (["train.epochs=abc"], "train.epochs"), (["model.use_depth=maybe"], "model.use_depth"),
-    (["model.matching=nearest"], "model.matching"), (["sphere.grid=11"], "grid"),
-    (["seg.widths=1,2"], "seg.widths"), (["train.lr"], "key=value")])
-def test_bad_overrides_name_the_key(bad, needle):
+    (["train.lrr=1"], "'train.lrr'"), (["nosuch.x=1"], "'nosuch.x'"), (["lr=1"], "'lr'"),
+    (["train.lr.x=1"], "'train.lr.x'"), (["train.lr"], "key=value"), (["=3"], "empty key"),
+    (["profile=paper"], "--profile")])
+def test_unknown_or_malformed_keys_are_named(bad, needle):
     with pytest.raises(SphposeError, match=needle.replace(".", r"\.")):
         load_config("mini", overrides=bad)
 
 
-def test_unknown_profile():
-    with pytest.raises(SphposeError, match="profile"):
-        load_config("huge")
+@pytest.mark.parametrize("bad, needle", [
+    ("train.epochs=abc", "train.epochs: expected an integer, got 'abc'"),
+    ("train.epochs=2.5", "train.epochs: expected an integer"),
+    ("train.lr=fast", "train.lr: expected a number, got 'fast'"),
+    ("model.use_depth=maybe", "model.use_depth: expected true/false"),
+    ("seg.widths=1,2", "seg.widths: expected 4 values, got 2"),
+    ("seg.widths=a,b,c,d", "seg.widths: expected an integer"),
+    ("data.image_size=160", "data.image_size: expected 2 values")])
+def test_bad_types_name_the_key(bad, needle):
+    with pytest.raises(SphposeError, match=needle.replace(".", r"\.").replace("(", r"\(")):
+        load_config("mini", overrides=[bad])
 
 
-def test_file_then_overrides(tmp_path):
-    f = tmp_path / "c.yaml"
-    f.write_text("train:\n  lr: 0.01\n  epochs: 3\nmodel:\n  regression: cnn\n")
-    c = load_config("mini", f, ["train.epochs=5"])
-    assert (c.train.lr, c.train.epochs, c.model.regression) == (0.01, 5, "cnn")
+def test_bad_types_in_files(tmp_path):
+    for text, needle in (("train:\n  lr: [1, 2]\n", "train.lr: expected a number"),
+                         ("train: 3\n", "train: expected a mapping"),
+                         ("trian:\n  lr: 1\n", "'trian'"),
+                         ("train:\n  lrr: 1\n", "'train.lrr'"),
+                         ("model:\n  icp: 2\n", "model.icp: expected true/false")):
+        (tmp_path / "c.yaml").write_text(text)
+        with pytest.raises(SphposeError, match=needle.replace(".", r"\.").replace("[", r"\[")):
+            load_config("mini", tmp_path / "c.yaml")
+
+
+def test_files(tmp_path):
     j = tmp_path / "c.json"
     j.write_text(json.dumps({"profile": "small", "graph": {"top_n": 3}}))
     c = load_config(None, j)
@@ -77,26 +98,57 @@ def test_file_then_overrides(tmp_path):
     with pytest.raises(SphposeError, match="conflicts"):
         load_config("mini", j)
     (tmp_path / "bad.yaml").write_text("train: [1, 2\n")
-    with pytest.raises(InputError):
+    with pytest.raises(InputError, match="bad.yaml:2: invalid YAML"):
         load_config("mini", tmp_path / "bad.yaml")
-    (tmp_path / "typo.yaml").write_text("trian:\n  lr: 1\n")
-    with pytest.raises(SphposeError, match="trian"):
-        load_config("mini", tmp_path / "typo.yaml")
+    (tmp_path / "list.json").write_text("[1]")
+    with pytest.raises(InputError, match="expected a mapping"):
+        load_config("mini", tmp_path / "list.json")
+    with pytest.raises(InputError, match="not found"):
+        load_config("mini", tmp_path / "none.yaml")
+    with pytest.raises(SphposeError, match="unknown profile 'huge'"):
+        load_config("huge")
 
 
 def test_round_trip_and_resolved_file(tmp_path):
-    c = load_config("small", overrides=["model.matching=closest", "seg.taps=8,1", "train.seed=3"])
+    c = load_config("small", overrides=["graph.matching=closest", "seg.taps=8,1", "train.seed=3"])
     d = config_to_dict(c)
     assert config_from_dict(json.loads(json.dumps(d))) == c
-    d["world_size"] = 2                       # what the engine adds to config.json
+    d.update(world_size=2, config_hash="x", sphpose_version="0")   # what the engine adds
     (tmp_path / "config.json").write_text(json.dumps(d))
     assert load_config(None, tmp_path / "config.json") == c
+
+
+def test_old_keys_of_run_folders_still_load():
+    """A config.json written before the mirrors were removed: each mirror takes its field's value."""
+    old = config_to_dict(load_config("mini"))
+    old["model"].update(rotation_head="mlp", matching="closest")
+    old["sphere"].update(head="mlp", in_channels=128, point_size=16)
+    old["graph"].update(matching="closest", use_icp=False, param_head=False)
+    old["data"]["batch_size"] = 8
+    c = config_from_dict(old)
+    assert (c.sphere.head, c.graph.matching, c.model.icp, c.train.batch_size) == ("mlp", "closest", False, 8)
+    # an old file that names only the mirror (a hand-written one) sets the field
+    c = config_from_dict({"profile": "mini", "model": {"matching": "closest", "icp": True},
+                          "graph": {"use_icp": True}, "data": {"batch_size": 3}})
+    assert (c.graph.matching, c.model.icp, c.train.batch_size) == ("closest", True, 3)
+    with pytest.raises(SphposeError, match="model.matching .* but graph.matching"):
+        config_from_dict({"model": {"matching": "closest"}, "graph": {"matching": "bipartite"}})
+
+
+@pytest.mark.parametrize("old", sorted(LEGACY_KEYS))
+def test_set_with_an_old_name_names_the_new_one(old):
+    new = LEGACY_KEYS[old]
+    needle = f"set {new} instead" if new else "no longer a setting"
+    with pytest.raises(SphposeError, match=f"'{old}'.*{needle}"):
+        load_config("mini", overrides=[f"{old}=1"])
+    with pytest.raises(SphposeError, match=f"'{old}'"):
+        with_inference_overrides(load_config("mini"), [f"{old}=1"])
 
 
 def test_hash_is_stable_and_sensitive():
     a = load_config("mini")
     assert config_hash(a) == config_hash(load_config("mini")) and len(config_hash(a)) == 12
     assert config_hash(load_config("mini", overrides=["train.lr=1e-2"])) != config_hash(a)
-    assert config_hash(load_config("mini", overrides=["model.matching=closest"])) != config_hash(a)
-    assert config_hash(load_config("mini", overrides=["data.workers=7"])) == config_hash(a)
+    assert config_hash(load_config("mini", overrides=["graph.matching=closest"])) != config_hash(a)
+    assert config_hash(load_config("mini", overrides=["data.workers=7", "train.log_every=3"])) == config_hash(a)
     assert config_hash(load_config("small")) != config_hash(a)

@@ -13,8 +13,8 @@ from sphpose_cli.model.network import STAGES, build_model
 
 VARIANTS = {
     "paper": [],
-    "mlp": ["model.rotation_head=mlp"],
-    "closest": ["model.matching=closest"],
+    "mlp": ["sphere.head=mlp"],
+    "closest": ["graph.matching=closest"],
     "cnn_parameter": ["model.regression=cnn", "model.target=parameter"],
     "cnn_keypoints": ["model.regression=cnn"],
     "graph_parameter": ["model.target=parameter"],
@@ -151,8 +151,8 @@ def test_inference_overrides_refuse_training_keys(tiny):
 
     cfg = tiny.config()
     icp = with_inference_overrides(cfg, ["model.icp=true", "graph.vote_cap=77"])
-    assert icp.model.icp and icp.graph.use_icp and icp.graph.vote_cap == 77 and not cfg.model.icp
-    for bad in ("sphere.grid=60", "seg.widths=8,8,8,8", "model.matching=closest"):
+    assert icp.model.icp and icp.graph.vote_cap == 77 and not cfg.model.icp
+    for bad in ("sphere.grid=60", "seg.widths=8,8,8,8", "graph.matching=closest"):
         with pytest.raises(SphposeError, match="not an inference-time key"):
             with_inference_overrides(cfg, [bad])
 

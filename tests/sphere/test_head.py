@@ -8,6 +8,7 @@ import pytest
 import torch
 from e3nn import o3
 
+from sphpose_cli.errors import SphposeError
 from sphpose_cli.model.sphere import SphereConfig, build_rotation_head
 from sphpose_cli.model.sphere.head import rotation_6d_to_matrix
 from sphpose_cli.model.sphere.projection import sphere_to_uv, uv_to_sphere
@@ -94,5 +95,5 @@ def test_6d_gram_schmidt_hand_values():
 def test_profiles():
     assert SphereConfig.for_profile("mini").lmax < SphereConfig.for_profile("small").lmax
     assert SphereConfig.for_profile("paper").grid == 20
-    with pytest.raises(ValueError):
+    with pytest.raises(SphposeError, match="huge"):
         SphereConfig.for_profile("huge")

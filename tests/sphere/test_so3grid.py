@@ -8,6 +8,7 @@ import pytest
 import torch
 from e3nn import o3
 
+from sphpose_cli.errors import SphposeError
 from sphpose_cli.model.sphere import SphereConfig
 from sphpose_cli.model.sphere.so3grid import (R_to_index, cam_to_sphere_matrix, geodesic_angle,
                                               grid_resolution, index_to_R)
@@ -55,6 +56,6 @@ def test_g120_nearest_cell_runs_in_chunks():
 
 
 def test_config_rejects_other_grid_sizes():
-    with pytest.raises(ValueError):
+    with pytest.raises(SphposeError, match="sphere.grid"):
         SphereConfig(grid=30)
     assert SphereConfig().grid == 20

@@ -21,7 +21,7 @@ Public API (details and shapes in docs/graph.md and each function's docstring)::
     save_keypoints(path, {obj_id: (K+1, 3) m}); load_keypoints(path) -> {obj_id: (K+1, 3) m}
 """
 
-from sphpose_cli.model.graph.config import GraphConfig
+from sphpose_cli.config import GraphConfig
 from sphpose_cli.model.graph.fitting import (fit_pose, fit_pose_pnp, fit_pose_rgb, icp, kabsch,
                                              open3d_available, project_keypoints)
 from sphpose_cli.model.graph.gcn import (GraphConv, GraphDecoder, adjacency, params_to_pose,

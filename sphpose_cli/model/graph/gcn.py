@@ -13,7 +13,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from sphpose_cli.model.graph.config import GraphConfig
+from sphpose_cli.config import GraphConfig
 from sphpose_cli.model.graph.graph_input import GraphInput
 from sphpose_cli.model.graph.grid_graph import GraphLevel, build_topology
 from sphpose_cli.model.graph.sampling import sample_feature_maps
@@ -125,9 +125,10 @@ class GraphDecoder(nn.Module):
         cfg: graph config.
         feat_channels: channels of each CNN feature map passed to ``forward``.
         sph_channels: width of the spherical features given per vertex (0 for none).
+        param_head: build the pooled parameter head (the network: ``model.target=parameter``).
     """
 
-    def __init__(self, cfg: GraphConfig, feat_channels: list[int], sph_channels: int = 0):
+    def __init__(self, cfg: GraphConfig, feat_channels: list[int], sph_channels: int = 0, param_head: bool = True):
         super().__init__()
         self.cfg = cfg
         self.levels: tuple[GraphLevel, ...] = build_topology(cfg.grid_size, cfg.num_unpool)
@@ -154,7 +155,7 @@ class GraphDecoder(nn.Module):
             out_layer.w0.bias.zero_()
         c_pool = out_layer.w0.in_features
         self.param_head = (nn.Sequential(nn.Linear(c_pool, hid), nn.ReLU(), nn.Linear(hid, 9))
-                           if cfg.param_head else None)
+                           if param_head else None)
         self._cache: dict = {}
 
     def _topology(self, device: torch.device, dtype: torch.dtype):

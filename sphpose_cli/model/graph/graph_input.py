@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sphpose_cli.errors import SphposeError
-from sphpose_cli.model.graph.config import GraphConfig
+from sphpose_cli.config import GraphConfig
 from sphpose_cli.model.graph.grid_graph import (GraphLevel, build_topology, fit_grid_to_points,
                                                 lift_vertices, vertex_depths)
 from sphpose_cli.model.graph.matching import match

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from sphpose_cli.model.graph.config import GraphConfig
+from sphpose_cli.config import GraphConfig
 
 
 def _np(x) -> np.ndarray:

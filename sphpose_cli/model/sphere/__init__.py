@@ -10,7 +10,7 @@ Public API::
     pf = head.sample_points(out, uv)  # uv (B, P, 2) crop coords -> (B, P, head.out_channels)
 """
 
-from sphpose_cli.model.sphere.config import SphereConfig
+from sphpose_cli.config import SphereConfig
 from sphpose_cli.model.sphere.head import MLPHead, SphericalHead, build_rotation_head
 from sphpose_cli.model.sphere.so3grid import R_to_index, grid_resolution, index_to_R
 

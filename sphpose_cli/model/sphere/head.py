@@ -20,7 +20,7 @@ from torch import nn
 from torch.nn import functional as Fn
 from torch.utils.checkpoint import checkpoint
 
-from sphpose_cli.model.sphere.config import SphereConfig
+from sphpose_cli.config import SphereConfig
 from sphpose_cli.model.sphere.fourier import SO3Fourier
 from sphpose_cli.model.sphere.layers import S2Conv, SO3Act, SO3Conv
 from sphpose_cli.model.sphere.projection import HemisphereProjection, sample_alpha_beta_map, uv_to_sphere

@@ -27,7 +27,6 @@ import torch
 from sphpose_cli.model.sphere.fourier import SO3Fourier
 
 C_CAM_TO_SPHERE = ((1.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 1.0, 0.0))
-VALID_GRIDS = (10, 20, 60, 120)
 
 
 def cam_to_sphere_matrix(dtype=torch.float32, device=None) -> torch.Tensor:

@@ -1,0 +1,68 @@
+"""The one profile table: what ``mini`` and ``small`` change from the paper's defaults.
+
+Every section dataclass defaults to the paper's configuration (``paper`` changes nothing);
+``PROFILE_TABLE[profile][section]`` lists the fields a CPU profile sets instead. Sections:
+the pose network's (data, seg, sphere, graph, model, loss, train) and the rotated-MNIST
+experiment's (mnist). The synthetic dataset's render profiles describe data and stay with the
+renderer (``data/synthetic/profiles.py``). docs/network.md ("Profiles") gives the reasons.
+"""
+
+from __future__ import annotations
+
+from sphpose_cli.errors import SphposeError
+
+PROFILES = ("mini", "small", "paper")
+
+# The encoder/decoder of both CPU profiles: thin ResNet-18 widths, a 3-bin pyramid, thin
+# upsampling stages and three taps (strides 4, 2, 1).
+_CPU_SEG = dict(widths=(16, 32, 64, 96), psp_channels=96, psp_bins=(1, 2, 4), up_channels=(48, 24, 16),
+                feat_channels=32, taps=(4, 2, 1))
+
+PROFILE_TABLE: dict[str, dict[str, dict]] = {
+    # mini: tuned for `make demo` on 2 CPU cores (docs/network.md, "Profiles"): thin full- and
+    # half-resolution decoder stages (they dominated the step time), a global object descriptor,
+    # a light spherical loss (its 8,000-way CE cannot generalise in a few hundred steps and its
+    # gradient is noise for the shared encoder), lr 4e-3, 14 epochs ≈ 660 steps.
+    "mini": {
+        "data": dict(workers=1),
+        "seg": dict(_CPU_SEG, dropout=0.0),
+        # L = 4 (tests, ablations)
+        "sphere": dict(lmax=4, proj_channels=16, proj_bandwidth=8, s2_channels=8, so3_channels=(8, 8, 8, 1),
+                       mlp_hidden=64),
+        # 10×10 grid (100 → 361 → 1,369 vertices), width 32, one layer per group
+        "graph": dict(grid_size=10, num_samples=200, hidden_dim=32, layers_per_group=(1, 1, 1), vote_cap=300,
+                      vote_seeds=48),
+        "model": dict(crop_size=16, chamfer_points=200, loss_points=200, sampler="stratified",
+                      max_train_instances=16, global_feature=32, mask_depth_band=1.0),
+        "loss": dict(w_sph=0.2),
+        "train": dict(epochs=14, lr=4e-3, warmup_steps=20, val_every=7),
+        "mnist": dict(lmax=4, sphere_epochs=4, flat_epochs=5, n_train=500, n_test=200, s2_channels=8,
+                      so3_channels=16),
+    },
+    "small": {
+        # heads at 1/2 resolution (SegConfig.head_stride)
+        "seg": dict(_CPU_SEG, dropout=0.1, head_stride=2),
+        # L = 6
+        "sphere": dict(lmax=6, proj_channels=16, proj_bandwidth=16, s2_channels=12, so3_channels=(12, 12, 12, 1),
+                       act_grid=14),
+        # 14×14 grid (196 → 729 → 2,809 vertices), width 64
+        "graph": dict(grid_size=14, num_samples=400, hidden_dim=64, vote_cap=500, vote_seeds=64),
+        "model": dict(crop_size=24, chamfer_points=500, loss_points=300, sampler="stratified",
+                      max_train_instances=8, global_feature=32, mask_depth_band=1.0),
+        "train": dict(epochs=30),
+        "mnist": dict(lmax=6, sphere_epochs=5, flat_epochs=10),
+    },
+    # paper: L = 10, 20×20 grid (400 → 1,521 → 5,929 vertices), width 192 (Table "GCN structure")
+    "paper": {},
+}
+
+
+def profile_fields(profile: str, section: str) -> dict:
+    """The fields ``profile`` sets in ``section`` (a copy; {} for the paper's defaults).
+
+    Raises:
+        SphposeError: an unknown profile.
+    """
+    if profile not in PROFILE_TABLE:
+        raise SphposeError(f"unknown profile {profile!r}; expected one of {', '.join(PROFILES)}")
+    return dict(PROFILE_TABLE[profile].get(section, {}))

@@ -1,0 +1,240 @@
+"""The root of the pose network's config tree, its variant switches, losses and optimisation;
+and the rotated-MNIST experiment's config.
+
+``Config`` holds one section per stage (:mod:`sphpose_cli.config.sections`) plus ``model``
+(the assembly's switches: every ablation row is one value of ``model``, ``sphere.head``,
+``sphere.grid`` or ``graph.matching``), ``loss`` and ``train``. Every setting has one field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from sphpose_cli.config import checks as check
+from sphpose_cli.config.profiles import PROFILES, profile_fields
+from sphpose_cli.config.sections import DataConfig, GraphConfig, SegConfig, Section, SphereConfig
+
+
+@dataclass
+class ModelConfig(Section):
+    """Variant switches and the assembly's knobs.
+
+    use_sphere: spherical learning on (the head is ``sphere.head``); off → the baseline head's
+        rotation is the coarse one.
+    regression: ``graph`` (GCN with unpooling) | ``cnn`` (per-sample MLP on the same CNN features).
+    target: ``keypoints`` (offsets → voting → fit) | ``parameter`` (direct 6D rotation + t; with
+        ``regression=graph`` the graph decoder gets its pooled parameter head).
+    use_depth: depth-initialised graph and Kabsch fit; off → plane at the mean depth, PnP.
+    refine: off → pose = coarse rotation + the baseline head's translation (no graph stage).
+    icp: ICP refinement against depth after the fit (paper: off; ``graph.icp_*`` its knobs).
+    oracle_masks: GT masks at inference when ground truth is given.
+    crop_size: side of the square per-object feature crop fed to the rotation head, cells (≥ 4).
+    crop_margin: relative margin added around the mask's bounding box for the crop.
+    coarse_feature: give every vertex the coarse rotation (6D, detached) as extra features.
+    kp_clamp: keypoint/deformation offsets are predicted in object diameters, targets clamped
+        to ±kp_clamp. kp_relative: the head predicts each keypoint relative to the vertices'
+        centroid (the vertex's own offset from it is subtracted analytically); the votes and the
+        loss (keypoint − vertex) are unchanged; off: the head predicts keypoint − vertex.
+    global_feature: width of a PointNet-style object descriptor (max-pooled MLP of the level-0
+        vertex features and coordinates) appended to every vertex's input (ours; 0 = off).
+    t_from_centre: with depth, the translation puts the model's centre keypoint on the voted
+        centre (the rotation still comes from the robust keypoint fit); off: the fit's own t.
+    mask_depth_band: with depth at inference, predicted-mask pixels farther than this many object
+        diameters from the mask's median depth are dropped (0 = off; never for oracle masks).
+    chamfer_points: camera-facing GT points per instance for the Chamfer loss.
+    loss_points: model points per object for the parameter (ADD-style) loss.
+    min_mask_px: predicted masks with fewer pixels are not detections.
+    max_train_instances: at most this many instances per batch enter the per-object losses
+        (a seeded random subset; 0 = all).
+    sampler: ``poisson`` (scipy Poisson-disc, the paper's) | ``stratified`` (vectorised
+        jittered-grid stand-in, ~100× faster; ``model/batched_graph.py``).
+    """
+
+    SECTION = "model"
+
+    use_sphere: bool = True
+    regression: str = "graph"
+    target: str = "keypoints"
+    use_depth: bool = True
+    refine: bool = True
+    icp: bool = False
+    oracle_masks: bool = False
+    crop_size: int = 32
+    crop_margin: float = 0.15
+    coarse_feature: bool = True
+    kp_clamp: float = 3.0
+    kp_relative: bool = True
+    global_feature: int = 0
+    t_from_centre: bool = True
+    mask_depth_band: float = 0.0
+    chamfer_points: int = 1000
+    loss_points: int = 500
+    min_mask_px: int = 20
+    max_train_instances: int = 0
+    sampler: str = "poisson"
+
+    def __post_init__(self) -> None:
+        k = self.key
+        for name, allowed in (("regression", ("graph", "cnn")), ("target", ("keypoints", "parameter")),
+                              ("sampler", ("poisson", "stratified"))):
+            check.one_of(k(name), getattr(self, name), allowed)
+        for name in ("use_sphere", "use_depth", "refine", "icp", "oracle_masks", "coarse_feature",
+                     "kp_relative", "t_from_centre"):
+            check.flag(k(name), getattr(self, name))
+        check.at_least(k("crop_size"), self.crop_size, 4)
+        check.at_least(k("crop_margin"), self.crop_margin, 0, integer=False)
+        check.positive(k("kp_clamp"), self.kp_clamp)
+        check.at_least(k("global_feature"), self.global_feature, 0)
+        check.at_least(k("mask_depth_band"), self.mask_depth_band, 0, integer=False)
+        check.positive(k("chamfer_points"), self.chamfer_points, integer=True)
+        check.positive(k("loss_points"), self.loss_points, integer=True)
+        check.at_least(k("min_mask_px"), self.min_mask_px, 0)
+        check.at_least(k("max_train_instances"), self.max_train_instances, 0)
+
+
+@dataclass
+class LossConfig(Section):
+    """Loss weights (PVN3D: seg 2, keypoints 1), each ≥ 0. Chamfer, keypoint and parameter losses
+    are in object diameters, the spherical loss is a cross-entropy (nats)."""
+
+    SECTION = "loss"
+
+    w_seg: float = 2.0
+    w_sph: float = 1.0
+    w_cd: float = 1.0
+    w_kp: float = 1.0
+    w_param: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("w_seg", "w_sph", "w_cd", "w_kp", "w_param"):
+            check.at_least(self.key(name), getattr(self, name), 0, integer=False)
+
+
+@dataclass
+class TrainConfig(Section):
+    """Optimisation. lr/weight_decay for AdamW; batch_size: images per step and process;
+    scheduler ``cosine`` | ``constant`` with ``warmup_steps`` linear warm-up (0: 5 % of the
+    steps); grad_clip: max global grad norm (0 = off); val_every: validate every this many
+    epochs (0 = only after the last); log_every: a metrics line every this many steps.
+    max_steps: a step budget (0 = off): training ends after min(max_steps, epochs × steps per
+    epoch) optimiser steps, the last epoch cut short, and the LR schedule spans that total (used
+    by the ablation suites to fit a time budget; the paper trains whole epochs)."""
+
+    SECTION = "train"
+
+    epochs: int = 50
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    batch_size: int = 8
+    amp: bool = False
+    seed: int = 0
+    val_every: int = 1
+    log_every: int = 10
+    grad_clip: float = 5.0
+    scheduler: str = "cosine"
+    warmup_steps: int = 50
+    max_steps: int = 0
+
+    def __post_init__(self) -> None:
+        k = self.key
+        check.at_least(k("epochs"), self.epochs, 1)
+        check.positive(k("lr"), self.lr)
+        check.at_least(k("weight_decay"), self.weight_decay, 0, integer=False)
+        check.at_least(k("batch_size"), self.batch_size, 1)
+        check.flag(k("amp"), self.amp)
+        check.at_least(k("seed"), self.seed, 0)
+        check.at_least(k("val_every"), self.val_every, 0)
+        check.at_least(k("log_every"), self.log_every, 1)
+        check.at_least(k("grad_clip"), self.grad_clip, 0, integer=False)
+        check.one_of(k("scheduler"), self.scheduler, ("cosine", "constant"))
+        check.at_least(k("warmup_steps"), self.warmup_steps, 0)
+        check.at_least(k("max_steps"), self.max_steps, 0)
+
+
+@dataclass
+class Config:
+    """The whole tree. Build it with :func:`load_config` / :func:`profile_config`; ``Config()``
+    is the paper's configuration (``profile_config("paper")``)."""
+
+    profile: str = "paper"
+    data: DataConfig = field(default_factory=DataConfig)
+    seg: SegConfig = field(default_factory=SegConfig)
+    sphere: SphereConfig = field(default_factory=SphereConfig)
+    graph: GraphConfig = field(default_factory=GraphConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    def __post_init__(self) -> None:
+        check.one_of("profile", self.profile, PROFILES)
+
+
+#: the sections of :class:`Config`, in its order
+SECTIONS: dict[str, type[Section]] = {"data": DataConfig, "seg": SegConfig, "sphere": SphereConfig,
+                                      "graph": GraphConfig, "model": ModelConfig, "loss": LossConfig,
+                                      "train": TrainConfig}
+
+
+def profile_config(profile: str) -> Config:
+    """The defaults of a profile (``mini`` | ``small`` | ``paper``; docs/network.md for the numbers).
+
+    Raises:
+        SphposeError: an unknown profile.
+    """
+    profile_fields(profile, "train")   # names the profile when it is unknown
+    return Config(profile=profile, **{name: cls.for_profile(profile) for name, cls in SECTIONS.items()})
+
+
+@dataclass
+class MnistConfig(Section):
+    """The rotated-MNIST experiment (paper Table "MNIST"); :meth:`for_profile` gives mini / small /
+    paper, the defaults are the paper's.
+
+    lmax: bandwidth L of the spherical model (< coeff_bandwidth: the DH quadrature is exact below
+    the grid's bandwidth). sphere_epochs / flat_epochs: epochs of each model. n_train / n_test:
+    digits used (0: all). batch: images per step. sphere_lr / flat_lr: Adam learning rates.
+    s2_channels / so3_channels: widths of the S2 and SO(3) correlations. act_grid: SO(3) grid of the
+    ReLU (0: 3 lmax); pool_grid: SO(3) grid of the max-pool (0: the ReLU's grid).
+    coeff_bandwidth: DH b of the fine grid the coefficients are computed on. flat_bandwidth: the
+    flat CNN sees the (2b x 2b) equirectangular grid (b ≥ 2: it pools twice by 2).
+    """
+
+    SECTION = "mnist"
+
+    profile: str = "paper"
+    lmax: int = 8
+    sphere_epochs: int = 15
+    flat_epochs: int = 15
+    n_train: int = 0  # 0: all
+    n_test: int = 0
+    batch: int = 32
+    sphere_lr: float = 3e-3
+    flat_lr: float = 1e-3
+    s2_channels: int = 16
+    so3_channels: int = 32
+    act_grid: int = 0  # SO(3) grid of the ReLU (0: 3 lmax)
+    pool_grid: int = 0  # SO(3) grid of the max-pool (0: the ReLU's grid)
+    coeff_bandwidth: int = 32  # DH b of the fine grid the coefficients are computed on
+    flat_bandwidth: int = 16  # the flat CNN sees the (2b x 2b) equirectangular grid
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        k = self.key
+        check.one_of(k("profile"), self.profile, PROFILES)
+        check.at_least(k("lmax"), self.lmax, 1)
+        for name in ("sphere_epochs", "flat_epochs", "batch", "s2_channels", "so3_channels", "coeff_bandwidth"):
+            check.at_least(k(name), getattr(self, name), 1)
+        for name in ("n_train", "n_test", "act_grid", "pool_grid", "seed"):
+            check.at_least(k(name), getattr(self, name), 0)
+        check.positive(k("sphere_lr"), self.sphere_lr)
+        check.positive(k("flat_lr"), self.flat_lr)
+        check.at_least(k("flat_bandwidth"), self.flat_bandwidth, 2)
+        if self.lmax >= self.coeff_bandwidth:
+            raise check.bad(k("lmax"), f"must be < mnist.coeff_bandwidth ({self.coeff_bandwidth})", self.lmax)
+
+    @classmethod
+    def for_profile(cls, profile: str, **fields) -> "MnistConfig":
+        """The experiment of ``profile`` with ``fields`` on top (None values are ignored: unset
+        command-line options)."""
+        given = {k: v for k, v in fields.items() if v is not None}
+        return cls(**{**profile_fields(profile, cls.SECTION), "profile": profile, **given})
