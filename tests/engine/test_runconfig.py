@@ -1,0 +1,58 @@
+"""The engine's seam: what it needs of the network and meta, the real factory, resume keys."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from sphpose_cli.config import config_to_dict, load_config
+from sphpose_cli.engine.runconfig import (PoseModel, RunMeta, batch_size_of, default_factory, diff_configs,
+                                          workers_of)
+from sphpose_cli.errors import SphposeError
+
+
+def test_the_real_factory_builds_posenet_and_datasetmeta():
+    import numpy as np
+
+    from sphpose_cli.model.meta import DatasetMeta
+    from sphpose_cli.model.network import PoseNet
+
+    fx = default_factory()
+    rng = np.random.default_rng(0)
+    meta = fx.meta_from_dict(DatasetMeta(
+        obj_ids=[1], names=["box"], symmetric=[False], model_points={1: rng.normal(size=(50, 3)) * 0.03},
+        keypoints={1: rng.normal(size=(9, 3)) * 0.03}, diameters_m={1: 0.1}, mean_depth_m=0.5,
+        image_size=(64, 48)).to_dict())
+    model = fx.build_model(load_config("mini", overrides=["sphere.head=mlp"]), meta)
+    assert isinstance(meta, DatasetMeta) and isinstance(meta, RunMeta)
+    assert isinstance(model, PoseNet) and isinstance(model, PoseModel)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fx.build_model = None
+
+
+def test_the_test_stand_ins_follow_the_protocols(factory, toy_data):
+    from sphpose_cli.data.bop import BopDataset
+
+    cfg = load_config("mini")
+    meta = factory.make_meta(BopDataset(toy_data), cfg)
+    assert isinstance(meta, RunMeta) and isinstance(factory.build_model(cfg, meta), PoseModel)
+    assert not isinstance(object(), PoseModel) and not isinstance(object(), RunMeta)
+
+
+def test_batch_size_and_workers_come_from_their_one_field():
+    cfg = load_config("mini", overrides=["train.batch_size=3", "data.workers=0"])
+    assert batch_size_of(cfg) == 3 and workers_of(cfg, None) == 0 and workers_of(cfg, 4) == 4
+    with pytest.raises(SphposeError, match="--workers must be >= 0, got -3"):
+        workers_of(cfg, -3)
+
+
+def test_an_old_checkpoint_config_differs_only_where_the_user_changed_it():
+    """train --resume compares the checkpoint's config as read today (removed keys dropped)."""
+    fx = default_factory()
+    old = config_to_dict(load_config("mini"))
+    old["model"].update(rotation_head="sphere", matching="bipartite")
+    old["graph"].update(use_icp=False, param_head=False)
+    now = fx.config_to_dict(load_config("mini", overrides=["train.lr=1e-2"]))
+    assert "model.matching" in diff_configs(old, now)
+    assert diff_configs(fx.config_to_dict(fx.config_from_dict(old)), now) == ["train.lr"]
