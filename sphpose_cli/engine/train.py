@@ -89,7 +89,6 @@ def lr_factor(step: int, total: int, warmup: int, schedule: str = "cosine") -> f
 
 def resolve_config(opts: TrainOptions, fx: Factory):
     """The config tree from the profile, ``--config`` file, ``--set`` overrides, --epochs/--seed."""
-    check_device(opts.device)
     overrides = list(opts.overrides)
     if opts.epochs is not None:
         overrides.append(f"train.epochs={opts.epochs}")
@@ -135,6 +134,7 @@ def run_train(opts: TrainOptions, callback: Callable[[dict], None] | None = None
               factory: Factory | None = None) -> TrainResult:
     """Train a model into ``opts.out`` (see the module docstring for files and events)."""
     fx = factory or default_factory()
+    check_device(opts.device)
     info = D.init_distributed(opts.device)
     try:
         return _Trainer(opts, fx, info, callback or (lambda ev: None)).run()
