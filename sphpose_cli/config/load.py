@@ -89,11 +89,11 @@ def _coerce(value, tp, key: str):
             s = value.strip().strip("[]()")
             value = [x.strip() for x in s.split(",") if x.strip()] if s else []
         if not isinstance(value, (list, tuple)):
-            raise SphposeError(f"{key}: expected a list, got {value!r}")
+            raise SphposeError(f"config: {key} must be a list, got {value!r}")
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_coerce(v, args[0], key) for v in value)
         if args and len(value) != len(args):
-            raise SphposeError(f"{key}: expected {len(args)} values, got {len(value)}")
+            raise SphposeError(f"config: {key} must have {len(args)} values, got {len(value)}")
         return tuple(_coerce(v, a, key) for v, a in zip(value, args or [Any] * len(value)))
     if tp is bool:
         if isinstance(value, bool):
@@ -104,10 +104,10 @@ def _coerce(value, tp, key: str):
             return False
         if isinstance(value, int) and value in (0, 1):
             return bool(value)
-        raise SphposeError(f"{key}: expected true/false, got {value!r}")
+        raise SphposeError(f"config: {key} must be true or false, got {value!r}")
     if tp is int:
         if isinstance(value, bool):
-            raise SphposeError(f"{key}: expected an integer, got {value!r}")
+            raise SphposeError(f"config: {key} must be an integer, got {value!r}")
         if isinstance(value, int):
             return value
         if isinstance(value, float) and value.is_integer():
@@ -115,17 +115,17 @@ def _coerce(value, tp, key: str):
         try:
             return int(str(value))
         except ValueError:
-            raise SphposeError(f"{key}: expected an integer, got {value!r}") from None
+            raise SphposeError(f"config: {key} must be an integer, got {value!r}") from None
     if tp is float:
         if isinstance(value, bool):
-            raise SphposeError(f"{key}: expected a number, got {value!r}")
+            raise SphposeError(f"config: {key} must be a number, got {value!r}")
         try:
             return float(value)
         except (TypeError, ValueError):
-            raise SphposeError(f"{key}: expected a number, got {value!r}") from None
+            raise SphposeError(f"config: {key} must be a number, got {value!r}") from None
     if tp is str:
         if not isinstance(value, (str, int, float)) or isinstance(value, bool):
-            raise SphposeError(f"{key}: expected a string, got {value!r}")
+            raise SphposeError(f"config: {key} must be a string, got {value!r}")
         return str(value)
     return value
 
@@ -144,7 +144,7 @@ def _build(template, d: dict, prefix: str):
         cur = getattr(template, k)
         if dataclasses.is_dataclass(cur):
             if not isinstance(v, dict):
-                raise SphposeError(f"{key}: expected a mapping, got {v!r}")
+                raise SphposeError(f"config: {key} must be a mapping, got {v!r}")
             kwargs[k] = _build(cur, v, key + ".")
         else:
             kwargs[k] = _coerce(v, hints[k], key)

@@ -67,24 +67,24 @@ def test_unknown_or_malformed_keys_are_named(bad, needle):
 
 
 @pytest.mark.parametrize("bad, needle", [
-    ("train.epochs=abc", "train.epochs: expected an integer, got 'abc'"),
-    ("train.epochs=2.5", "train.epochs: expected an integer"),
-    ("train.lr=fast", "train.lr: expected a number, got 'fast'"),
-    ("model.use_depth=maybe", "model.use_depth: expected true/false"),
-    ("seg.widths=1,2", "seg.widths: expected 4 values, got 2"),
-    ("seg.widths=a,b,c,d", "seg.widths: expected an integer"),
-    ("data.image_size=160", "data.image_size: expected 2 values")])
+    ("train.epochs=abc", "config: train.epochs must be an integer, got 'abc'"),
+    ("train.epochs=2.5", "config: train.epochs must be an integer, got '2.5'"),
+    ("train.lr=fast", "config: train.lr must be a number, got 'fast'"),
+    ("model.use_depth=maybe", "config: model.use_depth must be true or false, got 'maybe'"),
+    ("seg.widths=1,2", "config: seg.widths must have 4 values, got 2"),
+    ("seg.widths=a,b,c,d", "config: seg.widths must be an integer, got 'a'"),
+    ("data.image_size=160", "config: data.image_size must have 2 values, got 1")])
 def test_bad_types_name_the_key(bad, needle):
     with pytest.raises(SphposeError, match=needle.replace(".", r"\.").replace("(", r"\(")):
         load_config("mini", overrides=[bad])
 
 
 def test_bad_types_in_files(tmp_path):
-    for text, needle in (("train:\n  lr: [1, 2]\n", "train.lr: expected a number"),
-                         ("train: 3\n", "train: expected a mapping"),
+    for text, needle in (("train:\n  lr: [1, 2]\n", "config: train.lr must be a number"),
+                         ("train: 3\n", "config: train must be a mapping, got 3"),
                          ("trian:\n  lr: 1\n", "'trian'"),
                          ("train:\n  lrr: 1\n", "'train.lrr'"),
-                         ("model:\n  icp: 2\n", "model.icp: expected true/false")):
+                         ("model:\n  icp: 2\n", "config: model.icp must be true or false, got 2")):
         (tmp_path / "c.yaml").write_text(text)
         with pytest.raises(SphposeError, match=needle.replace(".", r"\.").replace("[", r"\[")):
             load_config("mini", tmp_path / "c.yaml")
