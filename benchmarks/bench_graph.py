@@ -1,4 +1,5 @@
-"""Time each graph-branch stage for one object at each profile (issue #6).
+"""Time each graph-branch stage for one object at each profile (issue #6), through the functions
+PoseNet calls (the decoder with N = 1 and the diameters as ``xyz_scale``).
 
 Scene: a 480×640 image, an elliptical object mask of 160×110 px semi-axes, depth on the mask,
 CNN maps at strides 8/4/2 (widths per profile, spherical features added so the level-0 input is
@@ -41,9 +42,9 @@ def bench_profile(profile: str, repeat: int) -> list[dict]:
     from sphpose_cli.model.graph import (GraphConfig, GraphDecoder, build_graph_input,
                                          chamfer_distance, fit_pose, fit_pose_pnp, icp,
                                          keypoint_offset_targets, kp_offset_l1_loss, match,
-                                         param_pose_loss, params_to_pose, poisson_disc_in_mask,
-                                         project_keypoints, vote_keypoints)
-    from sphpose_cli.geometry.camera import transform
+                                         params_to_pose, poisson_disc_in_mask, pose_point_loss,
+                                         project_keypoints, stratified_mask_samples, vote_keypoints)
+    from sphpose_cli.geometry.camera import transform_points
     from sphpose_cli.geometry.rotations import random_rotations
     from sphpose_cli.model.graph.grid_graph import build_topology, fit_grid_to_points
 
@@ -63,6 +64,8 @@ def bench_profile(profile: str, repeat: int) -> list[dict]:
     row("poisson_disc", _median_time(
         lambda: poisson_disc_in_mask(mask, cfg.num_samples, rng, cfg.poisson_candidates), repeat),
         n=cfg.num_samples)
+    row("stratified (model.sampler)", _median_time(
+        lambda: stratified_mask_samples(mask, cfg.num_samples, rng), repeat), n=cfg.num_samples)
     levels = build_topology(cfg.grid_size, cfg.num_unpool)
     vuv = fit_grid_to_points(levels[0].uv_unit, samples)
     for m in ("bipartite", "closest"):
@@ -80,26 +83,27 @@ def bench_profile(profile: str, repeat: int) -> list[dict]:
     widths, c_sph = WIDTHS[profile]
     torch.manual_seed(0)
     maps = [torch.randn(1, c, H // s, W // s, requires_grad=True) for c, s in zip(widths, (8, 4, 2))]
-    sph = torch.randn(cfg.num_vertices, c_sph, requires_grad=True)
+    sph = torch.randn(1, cfg.num_vertices, c_sph, requires_grad=True)
     dec = GraphDecoder(cfg, widths, c_sph)
     opt = torch.optim.Adam(dec.parameters(), 1e-4)
-    gt = torch.randn(2000, 3) * 0.04 + torch.tensor([0.0, 0.0, 0.78])
-    kp_cam = torch.randn(cfg.num_voted, 3) * 0.04 + torch.tensor([0.0, 0.0, 0.78])
-    model_pts = torch.randn(500, 3) * 0.04
-    labels = torch.as_tensor(np.ones(levels[-1].num_vertices, bool))
+    gt = torch.randn(1, 2000, 3) * 0.04 + torch.tensor([0.0, 0.0, 0.78])
+    kp_cam = torch.randn(1, cfg.num_voted, 3) * 0.04 + torch.tensor([0.0, 0.0, 0.78])
+    model_pts = torch.randn(1, 500, 3) * 0.04
+    labels = torch.ones(1, levels[-1].num_vertices, dtype=torch.bool)
+    img, diam = torch.tensor([0]), torch.tensor([0.2])
 
-    def forward():
+    def forward():       # what PoseNet calls, for one object (N = 1)
         with torch.no_grad():
-            return dec(maps, (H, W), g, sph)
+            return dec(maps, img, (H, W), [g], sph, xyz_scale=diam)
 
     def step():
         opt.zero_grad()
-        out = dec(maps, (H, W), g, sph)
-        loss = (chamfer_distance(out["vertices"], gt)
+        out = dec(maps, img, (H, W), [g], sph, xyz_scale=diam)
+        loss = (chamfer_distance(out["vertices"], gt).mean()
                 + kp_offset_l1_loss(out["kp_offsets"],
-                                    keypoint_offset_targets(out["vertices"], kp_cam), labels)
-                + param_pose_loss(*params_to_pose(out["params"], out["centre"]),
-                                  torch.eye(3), kp_cam[-1], model_pts))
+                                    keypoint_offset_targets(out["vertices"], kp_cam) / diam, labels)
+                + pose_point_loss(*params_to_pose(out["params"], out["centre"]), torch.eye(3)[None],
+                                  kp_cam[:, -1], model_pts, torch.tensor([False]), diam))
         loss.backward()
         opt.step()
 
@@ -108,13 +112,13 @@ def bench_profile(profile: str, repeat: int) -> list[dict]:
     row("decoder_forward", _median_time(forward, repeat), n=levels[-1].num_vertices)
     row("decoder_fwd+bwd+step (3 losses)", _median_time(step, repeat), n=f"{n_par} params")
     out = forward()
-    v = out["vertices"].detach().requires_grad_()
+    v = out["vertices"][0].detach().requires_grad_()
     row("chamfer fwd+bwd", _median_time(
-        lambda: chamfer_distance(v, gt).backward(), repeat), n=f"{len(v)} vs {len(gt)}")
+        lambda: chamfer_distance(v, gt[0]).backward(), repeat), n=f"{len(v)} vs {gt.shape[1]}")
 
     # voting on realistic votes: truth + 5 mm noise, 20 % garbage vertices
-    pts = out["vertices"].detach().numpy().astype(np.float64)
-    kp = kp_cam.numpy().astype(np.float64)
+    pts = out["vertices"][0].detach().numpy().astype(np.float64)
+    kp = kp_cam[0].numpy().astype(np.float64)
     off = kp[None] - pts[:, None] + rng.normal(0, 0.005, (len(pts), cfg.num_voted, 3))
     bad = rng.random(len(pts)) < 0.2
     off[bad] = rng.uniform(-0.2, 0.2, (bad.sum(), cfg.num_voted, 3))
@@ -123,14 +127,14 @@ def bench_profile(profile: str, repeat: int) -> list[dict]:
     kp_m = rng.uniform(-0.08, 0.08, (cfg.num_voted, 3))
     R = random_rotations(1, rng)[0]
     t = np.array([0.02, -0.01, 0.78])
-    kp_c = transform(kp_m, R, t)
+    kp_c = transform_points(kp_m, R, t)
     row("fit_pose (robust)", _median_time(lambda: fit_pose(kp_m, kp_c, cfg.fit_inlier_m), repeat),
         n=f"{cfg.num_voted} keypoints")
     uv = project_keypoints(kp_c, K)
     row("fit_pose_pnp", _median_time(lambda: fit_pose_pnp(kp_m, uv, K), repeat),
         n=f"{cfg.num_voted} keypoints")
     model = rng.uniform(-0.05, 0.05, (2000, 3))
-    dst = transform(model, R, t)
+    dst = transform_points(model, R, t)
     row("icp numpy (≤50 it)", _median_time(
         lambda: icp(model, dst, R, t + 0.003, cfg.icp_max_corr_m, cfg.icp_max_iter,
                     backend="numpy"), repeat), n="2000 pts")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from sphpose_cli.geometry.camera import K_from_params, backproject, depth_to_points, project, transform
+from sphpose_cli.geometry.camera import K_from_params, backproject, depth_to_points, project, transform_points
 from sphpose_cli.geometry.rotations import R_to_quat_wxyz, quat_wxyz_to_R
 
 
@@ -33,7 +33,7 @@ def test_quaternion_read_as_xyzw_differs():
 def test_column_vectors_model_to_camera():
     Rz90 = Rotation.from_euler("z", 90, degrees=True).as_matrix()
     t = np.array([0.0, 0.0, 1.0])
-    x_c = transform(np.array([[1.0, 0.0, 0.0]]), Rz90, t)[0]
+    x_c = transform_points(np.array([[1.0, 0.0, 0.0]]), Rz90, t)[0]
     np.testing.assert_allclose(x_c, Rz90 @ [1.0, 0.0, 0.0] + t, atol=1e-15)
     np.testing.assert_allclose(x_c, [0.0, 1.0, 1.0], atol=1e-15)     # the row-vector x @ R gives (0, -1, 1)
 

@@ -19,6 +19,8 @@ import os
 import numpy as np
 from scipy.spatial import cKDTree
 
+from sphpose_cli.geometry.camera import transform_points
+
 try:  # optional: the same exact search, about twice as fast per query (OpenMP threads)
     from pykdtree.kdtree import KDTree as _PyKDTree
 except ImportError:  # pragma: no cover - exercised where pykdtree is absent
@@ -72,11 +74,6 @@ def _env_threads() -> int:
 
 
 # --------------------------------------------------------------------------- single pose
-
-
-def transform_points(pts: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """``R @ x + t`` for points (N, 3); R (3, 3); t (3,). Same unit as ``pts`` and ``t``."""
-    return pts @ np.asarray(R, dtype=np.float64).T + np.asarray(t, dtype=np.float64).reshape(1, 3)
 
 
 def add(R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray, t_g: np.ndarray, pts: np.ndarray) -> float:

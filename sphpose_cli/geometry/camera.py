@@ -14,16 +14,16 @@ def K_from_params(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
     return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
 
 
-def transform(pts: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Rigid transform of points: ``R @ x + t``.
+def transform_points(pts: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Rigid transform of row points: ``x' = R @ x + t``, i.e. ``pts @ R.T + t``.
 
     Args:
-        pts: (N, 3) points.
-        R: (3, 3); t: (3,), same unit as pts.
+        pts: (N, 3) points. R: (3, 3); t: (3,), same unit as ``pts`` (R and t are read as float64,
+            so the result is float64 for float32 or float64 points).
     Returns:
-        (N, 3).
+        (N, 3) float64.
     """
-    return pts @ np.asarray(R).T + np.asarray(t).reshape(1, 3)
+    return pts @ np.asarray(R, dtype=np.float64).T + np.asarray(t, dtype=np.float64).reshape(1, 3)
 
 
 def project(pts_c: np.ndarray, K: np.ndarray) -> np.ndarray:

@@ -31,11 +31,15 @@ import torch.nn.functional as F
 
 from sphpose_cli.config import Config
 from sphpose_cli.errors import SphposeError
-from sphpose_cli.model import instances as I
-from sphpose_cli.model.batched_graph import decode_batched, graph_input, sample_maps_batched
-from sphpose_cli.model.graph import (GraphDecoder, chamfer_distance, fit_pose, fit_pose_rgb, icp,
-                                     params_to_pose, points_in_mask, rot6d_to_R, vote_keypoints)
+from sphpose_cli.geometry.torch_rotations import R_to_rot6d, ray_rotation
+from sphpose_cli.model.crops import crop_maps, mask_boxes, uv_to_crop
+from sphpose_cli.model.graph import (GraphDecoder, PointHead, build_graph_input, chamfer_distance,
+                                     keypoint_offset_targets, kp_offset_l1_loss, params_to_pose, points_in_mask,
+                                     pose_point_loss, stack_graph_field, vertex_inputs)
+from sphpose_cli.model.heads import BaselineHead, GlobalContext, baseline_pose, reference_depth
+from sphpose_cli.model.masks import predicted_masks
 from sphpose_cli.model.meta import DatasetMeta
+from sphpose_cli.model.poses import final_pose
 from sphpose_cli.model.segmentation import SegmentationNet
 from sphpose_cli.model.sphere import build_rotation_head
 
@@ -73,11 +77,11 @@ class PoseNet(nn.Module):
         self.rot_head = build_rotation_head(cfg.sphere, c_crop) if m.use_sphere else None
         self.use_graph_stage = m.refine and not (m.regression == "cnn" and m.target == "parameter")
         need_base = (not m.use_sphere) or (not m.refine) or (m.regression == "cnn" and m.target == "parameter")
-        self.baseline = I.BaselineHead(c_crop, max(32, cfg.seg.feat_channels)) if need_base else None
+        self.baseline = BaselineHead(c_crop, max(32, cfg.seg.feat_channels)) if need_base else None
         c_sph = (self.rot_head.out_channels if self.rot_head is not None else 0) + (6 if m.coarse_feature else 0)
         self.context = None
         if self.use_graph_stage and m.global_feature > 0:
-            self.context = I.GlobalContext(sum(self.seg.tap_channels) + 3, 2 * m.global_feature, m.global_feature)
+            self.context = GlobalContext(sum(self.seg.tap_channels) + 3, 2 * m.global_feature, m.global_feature)
             c_sph += m.global_feature
         self.c_sph = c_sph
         taps = self.seg.tap_channels
@@ -85,7 +89,7 @@ class PoseNet(nn.Module):
         if self.use_graph_stage and m.regression == "graph":
             self.decoder = GraphDecoder(g, taps, c_sph)
         elif self.use_graph_stage:
-            self.point_head = I.PointHead(sum(taps) + c_sph + 3, g.hidden_dim, 3 + 3 * g.num_voted)
+            self.point_head = PointHead(sum(taps) + c_sph + 3, g.hidden_dim, 3 + 3 * g.num_voted)
         ids = meta.obj_ids
         M = m.loss_points
         self.register_buffer("kp_model", torch.tensor(np.stack([meta.keypoints[i] for i in ids]), dtype=torch.float32))
@@ -100,12 +104,12 @@ class PoseNet(nn.Module):
 
     # ------------------------------------------------------------------ shared object stage
     def _objects(self, seg_out: dict, objs: list[dict], K: torch.Tensor, depth_np, rng, timer=None) -> dict:
-        """Run steps 1–4 for objects ``objs`` (dicts: b, cls, mask (H, W) bool numpy).
+        """Run steps 1–4 for N objects ``objs`` (dicts: b, cls, mask (H, W) bool numpy).
 
         Returns a dict with per-object tensors ``boxes`` (N, 3), ``R_ray`` (N, 3, 3),
-        ``R_coarse`` (N, 3, 3), optional ``rot_out``, ``base_R``/``base_t``, and lists
-        ``graphs`` / ``heads`` (per object: init (V, 3) m, offsets / kp_offsets in diameters,
-        uv (V, 2), params (9,) or None).
+        ``R_coarse`` (N, 3, 3), optional ``rot_out``, ``base_R``/``base_t``, and with the graph
+        stage ``graphs`` (N :class:`GraphInput`) and ``heads`` (the decoder's / point head's dict:
+        ``vertices`` metres, ``offsets`` / ``kp_offsets`` in diameters, ``uv``, ``centre``, ``params``).
         """
         tick = timer or (lambda name: None)
         m = self.cfg.model
@@ -115,12 +119,12 @@ class PoseNet(nn.Module):
         b_idx = torch.tensor([o["b"] for o in objs], device=dev)
         cls = torch.tensor([o["cls"] for o in objs], device=dev)
         masks_np = [o["mask"] for o in objs]
-        boxes = torch.tensor(I.mask_boxes(masks_np, m.crop_margin), dtype=feat.dtype, device=dev)
+        boxes = torch.tensor(mask_boxes(masks_np, m.crop_margin), dtype=feat.dtype, device=dev)
         Kn = K[b_idx].to(feat.dtype)
         mask_t = torch.from_numpy(np.stack(masks_np)).to(dev, feat.dtype)[:, None]
-        crop = torch.cat([I.crop_maps(feat, b_idx, boxes, m.crop_size, (H, W)),
-                          I.crop_maps(mask_t, torch.arange(len(objs), device=dev), boxes, m.crop_size)], 1)
-        R_ray = I.ray_rotation(boxes[:, :2], Kn)
+        crop = torch.cat([crop_maps(feat, b_idx, boxes, m.crop_size, (H, W)),
+                          crop_maps(mask_t, torch.arange(len(objs), device=dev), boxes, m.crop_size)], 1)
+        R_ray = ray_rotation(boxes[:, :2], Kn)
         out = {"boxes": boxes, "R_ray": R_ray, "cls": cls, "b": b_idx, "K": Kn}
         diam = self.diam[cls - 1]
         if self.rot_head is not None:
@@ -128,68 +132,52 @@ class PoseNet(nn.Module):
             out["rot_out"] = rot
             out["R_coarse"] = R_ray @ rot["R"].to(feat.dtype)
         if self.baseline is not None:
-            z_ref = torch.tensor([self._z_ref(o, depth_np, float(d), float(bx[2]), float(k[0, 0]))
+            use_d = depth_np is not None and m.use_depth
+            z_ref = torch.tensor([reference_depth(o["mask"], depth_np[o["b"]] if use_d else None, float(d),
+                                                  float(bx[2]), float(k[0, 0]), m.crop_margin)
                                   for o, d, bx, k in zip(objs, diam.tolist(), boxes, Kn)], device=dev, dtype=feat.dtype)
-            out["base_R"], out["base_t"] = I.baseline_pose(self.baseline(crop), boxes, z_ref, Kn)
+            out["base_R"], out["base_t"] = baseline_pose(self.baseline(crop), boxes, z_ref, Kn)
             if self.rot_head is None:
                 out["R_coarse"] = out["base_R"]
         tick("spherical")
         if not self.use_graph_stage:
             return out
         use_d = depth_np is not None and m.use_depth
-        graphs = [graph_input(o["mask"], K[o["b"]].detach().cpu().double().numpy(),
-                              depth_np[o["b"]] if use_d else None, self.meta.mean_depth_m,
-                              self.cfg.graph, rng, m.sampler) for o in objs]
-        sph = None
-        if self.c_sph:
-            parts = []
-            uv = torch.tensor(np.stack([gr.assigned_uv for gr in graphs]), dtype=feat.dtype, device=dev)
-            if self.rot_head is not None:
-                parts.append(self.rot_head.sample_points(out["rot_out"], I.uv_to_crop(uv, boxes)).to(feat.dtype))
-            if m.coarse_feature:
-                r6 = out["R_coarse"].detach()[:, :, :2].transpose(1, 2).reshape(len(objs), 1, 6)
-                parts.append(r6.expand(-1, uv.shape[1], -1))
-            if self.context is not None:
-                xyz0 = torch.as_tensor(np.stack([gr.vertices_xyz for gr in graphs]), dtype=feat.dtype, device=dev)
-                rel0 = (xyz0 - xyz0.mean(1, keepdim=True)) / diam[:, None, None]
-                g_in = torch.cat([sample_maps_batched(seg_out["taps"], b_idx, uv, (H, W)), rel0], dim=2)
-                valid = torch.as_tensor(np.stack([gr.in_mask for gr in graphs]), device=dev)
-                parts.append(self.context(g_in, valid)[:, None].expand(-1, uv.shape[1], -1))
-            sph = torch.cat(parts, dim=-1)
-        tick("sampling_matching")
+        graphs = [build_graph_input(o["mask"], K[o["b"]].detach().cpu().double().numpy(),
+                                    depth_np[o["b"]] if use_d else None, self.meta.mean_depth_m,
+                                    self.cfg.graph, rng, m.sampler) for o in objs]
         taps = seg_out["taps"]
-        if self.decoder is not None:
-            d = decode_batched(self.decoder, taps, b_idx, (H, W), graphs, sph, xyz_scale=diam)
-            heads = {"init": d["init"], "off": d["offsets"], "kp": d["kp_offsets"], "uv": d["uv"],
-                     "params": d.get("params"), "centre": d["centre"]}
-        else:
-            xyz = torch.as_tensor(np.stack([gr.vertices_xyz for gr in graphs]), dtype=feat.dtype, device=dev)
-            auv = torch.as_tensor(np.stack([gr.assigned_uv for gr in graphs]), dtype=feat.dtype, device=dev)
-            h = [sample_maps_batched(taps, b_idx, auv, (H, W))] + ([] if sph is None else [sph])
-            y = self.point_head(torch.cat(h + [(xyz - xyz.mean(1, keepdim=True)) / diam[:, None, None]], dim=2))
-            heads = {"init": xyz, "off": y[..., :3], "kp": y[..., 3:].reshape(xyz.shape[0], xyz.shape[1], -1, 3),
-                     "uv": torch.as_tensor(np.stack([gr.vertices_uv for gr in graphs]), dtype=feat.dtype, device=dev),
-                     "params": None, "centre": xyz.mean(1)}
+        sph = self._vertex_extras(out, graphs, taps, (H, W), diam) if self.c_sph else None
+        tick("sampling_matching")
+        head = self.decoder if self.decoder is not None else self.point_head
+        heads = head(taps, b_idx, (H, W), graphs, sph, xyz_scale=diam)
         if m.kp_relative:
             # The head predicts (keypoint − centre) / diameter per vertex; the vertex's own
             # position is subtracted analytically, so a vote is centre + prediction · diameter
             # and the network never has to learn the identity map from its xyz input.
-            verts = (heads["init"] + heads["off"] * diam[:, None, None]).detach()
-            rel = (verts - heads["centre"][:, None]) / diam[:, None, None]
-            heads["kp"] = heads["kp"] - rel[:, :, None]
+            rel = (heads["vertices"].detach() - heads["centre"][:, None]) / diam[:, None, None]
+            heads["kp_offsets"] = heads["kp_offsets"] - rel[:, :, None]
         out["graphs"], out["heads"] = graphs, heads
         tick("gcn")
         return out
 
-    def _z_ref(self, o: dict, depth_np, diam: float, side: float, fx: float) -> float:
-        """Reference depth of the baseline head: median mask depth, else the size prior
-        ``fx · diameter / bbox side`` (metres)."""
-        if depth_np is not None and self.cfg.model.use_depth:
-            d = depth_np[o["b"]][o["mask"]]
-            d = d[d > 0]
-            if len(d):
-                return float(np.median(d))
-        return float(fx * diam / max(side / (1 + 2 * self.cfg.model.crop_margin), 1.0))
+    def _vertex_extras(self, out: dict, graphs: list, taps: list, image_hw: tuple[int, int],
+                       diam: torch.Tensor) -> torch.Tensor:
+        """Per-vertex inputs beyond the CNN taps, (N, V0, c_sph): spherical features at the assigned
+        samples ⊕ the coarse rotation (6D, detached) ⊕ the global object descriptor."""
+        m, b_idx = self.cfg.model, out["b"]
+        dev, dt = out["boxes"].device, out["boxes"].dtype
+        uv = stack_graph_field(graphs, "assigned_uv", dev, dt)
+        parts = []
+        if self.rot_head is not None:
+            parts.append(self.rot_head.sample_points(out["rot_out"], uv_to_crop(uv, out["boxes"])).to(dt))
+        if m.coarse_feature:
+            parts.append(R_to_rot6d(out["R_coarse"].detach())[:, None].expand(-1, uv.shape[1], -1))
+        if self.context is not None:
+            g_in = vertex_inputs(taps, b_idx, image_hw, graphs, None, diam)[0]
+            valid = stack_graph_field(graphs, "in_mask", dev)
+            parts.append(self.context(g_in, valid)[:, None].expand(-1, uv.shape[1], -1))
+        return torch.cat(parts, dim=-1)
 
     # ------------------------------------------------------------------ training
     def forward(self, batch: dict) -> dict:
@@ -237,25 +225,20 @@ class PoseNet(nn.Module):
             res["loss_sph"] = self.rot_head.loss(out["rot_out"], R_allo)
         params = []
         if self.baseline is not None:
-            params.append(I.pose_point_loss(out["base_R"], out["base_t"], R_gt, t_gt, pts, sym, diam))
+            params.append(pose_point_loss(out["base_R"], out["base_t"], R_gt, t_gt, pts, sym, diam))
         if "heads" in out:
             h = out["heads"]
-            verts = h["init"] + h["off"] * diam[:, None, None]
-            cd = []
-            for i, o in enumerate(objs):
-                tgt = self.meta.visible_points(o["obj_id"], _np(R_gt[i]), _np(t_gt[i]), _np(out["K"][i]),
-                                               m.chamfer_points, rng)
-                cd.append(chamfer_distance(verts[i], torch.as_tensor(tgt, device=dev, dtype=dt)) / diam[i])
-            res["loss_cd"] = torch.stack(cd).mean()
+            verts = h["vertices"]                                                             # (N, V, 3)
+            tgt = np.stack([self.meta.visible_points(o["obj_id"], _np(R_gt[i]), _np(t_gt[i]), _np(out["K"][i]),
+                                                     m.chamfer_points, rng) for i, o in enumerate(objs)])
+            res["loss_cd"] = (chamfer_distance(verts, torch.as_tensor(tgt, device=dev, dtype=dt)) / diam).mean()
             kp_cam = self.kp_model[ci] @ R_gt.transpose(1, 2) + t_gt[:, None]                # (N, K+1, 3)
-            kt = ((kp_cam[:, None] - verts.detach()[:, :, None]) / diam[:, None, None, None])
+            kt = keypoint_offset_targets(verts, kp_cam) / diam[:, None, None, None]
             lab = np.stack([points_in_mask(uv, o["mask"]) for uv, o in zip(_np(h["uv"]), objs)])
-            res["loss_kp"] = I.kp_l1_batched(h["kp"], kt.clamp(-m.kp_clamp, m.kp_clamp),
-                                             torch.as_tensor(lab, device=dev))
+            res["loss_kp"] = kp_offset_l1_loss(h["kp_offsets"], kt.clamp(-m.kp_clamp, m.kp_clamp),
+                                               torch.as_tensor(lab, device=dev))
             if h["params"] is not None:
-                Rp = rot6d_to_R(h["params"][:, :6])
-                tp = h["centre"] + h["params"][:, 6:9]
-                params.append(I.pose_point_loss(Rp, tp, R_gt, t_gt, pts, sym, diam))
+                params.append(pose_point_loss(*params_to_pose(h["params"], h["centre"]), R_gt, t_gt, pts, sym, diam))
         if params:
             res["loss_param"] = torch.stack(params).mean()
         return res
@@ -289,12 +272,11 @@ class PoseNet(nn.Module):
             per_img = [[(int(d["cls"]), _np_mask(d["mask"]), 1.0) for d in lst if _np_mask(d["mask"]).any()]
                        for lst in gt_instances]
         else:
-            per_img = I.masks_from_logits(seg_out["logits"], m.min_mask_px)
-            if depth is not None and m.use_depth and m.mask_depth_band > 0:
-                d_np = depth[:, 0].cpu().numpy()
-                per_img = [[(c, I.depth_consistent_mask(mk, d_np[b], m.mask_depth_band * self.meta.diameters_m[
-                    self.meta.obj_of(c)], m.min_mask_px), s) for c, mk, s in lst] for b, lst in enumerate(per_img)]
-                per_img = [[(c, mk, s) for c, mk, s in lst if mk.any()] for lst in per_img]
+            trim = depth is not None and m.use_depth and m.mask_depth_band > 0
+            band = {c: m.mask_depth_band * self.meta.diameters_m[self.meta.obj_of(c)]
+                    for c in range(1, self.meta.num_classes)} if trim else None
+            per_img = predicted_masks(seg_out["logits"], m.min_mask_px,
+                                      depth[:, 0].cpu().numpy() if trim else None, band)
         t_seg = time.perf_counter() - t0
         objs = [dict(b=b, cls=c, mask=mk, score=s) for b, lst in enumerate(per_img) for c, mk, s in lst]
         results: list[list[Detection]] = [[] for _ in range(rgb.shape[0])]
@@ -313,8 +295,10 @@ class PoseNet(nn.Module):
         out = self._objects(seg_out, objs, K, depth_np, np.random.default_rng(cfg.graph.eval_seed), tick)
         K_np = K.detach().cpu().double().numpy()
         for i, o in enumerate(objs):
-            R, t = self._final_pose(out, i, o, K_np[o["b"]], depth_np)
-            o["R"], o["t"] = R, t
+            ci = o["cls"] - 1
+            o["R"], o["t"] = final_pose(out, i, o["mask"], K_np[o["b"]], None if depth_np is None else depth_np[o["b"]],
+                                        self.kp_model[ci].cpu().double().numpy(), float(self.diam[ci]),
+                                        self.meta.model_points[self.meta.obj_of(o["cls"])], cfg)
         tick("voting_fitting")
         n = len(objs)
         for i, o in enumerate(objs):
@@ -323,61 +307,6 @@ class PoseNet(nn.Module):
                                              R_m2c=o["R"], t_m2c=o["t"],
                                              R_coarse=_np(out["R_coarse"][i]), mask=o["mask"], timings=timing))
         return results
-
-    def _final_pose(self, out: dict, i: int, o: dict, K: np.ndarray, depth_np) -> tuple[np.ndarray, np.ndarray]:
-        """(R_m2c (3, 3), t_m2c (3,) metres) of object ``i``.
-
-        ``model.refine=false``: the coarse rotation with the baseline head's translation when the
-        network has one (trained with refine off); a network trained with refinement and
-        inferred with ``--set model.refine=false`` has no baseline head, so the coarse rotation
-        keeps the refined pose's object centre (only the rotation differs from the refined row).
-        """
-        if not self.cfg.model.refine:
-            R_c = _np(out["R_coarse"][i])
-            if "base_t" in out:
-                return R_c, _np(out["base_t"][i])
-            R, t = self._refined_pose(out, i, o, K, depth_np, icp_ok=False)
-            c = self.kp_model[o["cls"] - 1, -1].cpu().double().numpy()     # the model's centre keypoint
-            return R_c, R @ c + t - R_c @ c
-        return self._refined_pose(out, i, o, K, depth_np)
-
-    def _refined_pose(self, out: dict, i: int, o: dict, K: np.ndarray, depth_np,
-                      icp_ok: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        m, g = self.cfg.model, self.cfg.graph
-        ci = o["cls"] - 1
-        if "heads" not in out:                       # cnn × parameter: the baseline is the pose
-            return _np(out["base_R"][i]), _np(out["base_t"][i])
-        h = {k: (None if v is None else v[i]) for k, v in out["heads"].items()}
-        if m.target == "parameter":
-            R, t = params_to_pose(h["params"], h["centre"])
-            return _np(R), _np(t)
-        d = float(self.diam[ci])
-        verts = (h["init"] + h["off"] * d).cpu().double().numpy()
-        kp_off = h["kp"].cpu().double().numpy() * d
-        voters = points_in_mask(h["uv"].cpu().double().numpy(), o["mask"])
-        kp_cam = vote_keypoints(verts, kp_off, g, voters, np.random.default_rng(g.eval_seed))
-        kp_model = self.kp_model[ci].cpu().double().numpy()
-        try:
-            if depth_np is not None:
-                R, t = fit_pose(kp_model, kp_cam, inlier_m=g.fit_inlier_m)
-                if m.t_from_centre:      # the centre vote is the best-localised keypoint
-                    t = kp_cam[-1] - R @ kp_model[-1]
-            else:
-                R, t = fit_pose_rgb(kp_model, kp_cam, K, g.pnp_reproj_px, g.fit_inlier_m,
-                                    g.pnp_max_depth_ratio)
-        except SphposeError:                         # PnP found no consensus: keep the coarse R
-            R, t = _np(out["R_coarse"][i]).astype(np.float64), kp_cam[-1]
-        if icp_ok and m.icp and depth_np is not None:
-            from sphpose_cli.geometry.camera import depth_to_points
-
-            obs, _ = depth_to_points(depth_np[o["b"]], K, o["mask"])
-            if len(obs) >= 10:
-                # Observed → model: every depth point finds its nearest model point, so the model's
-                # hidden back side (absent from the depth) pulls nothing; then invert.
-                Ri, ti = icp(obs, self.meta.model_points[self.meta.obj_of(o["cls"])], R.T, -R.T @ t,
-                             g.icp_max_corr_m, g.icp_max_iter)
-                R, t = Ri.T, -Ri.T @ ti
-        return np.asarray(R, np.float64), np.asarray(t, np.float64)
 
 
 def _np(x: torch.Tensor) -> np.ndarray:

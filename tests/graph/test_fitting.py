@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from sphpose_cli.geometry.camera import project, transform
+from sphpose_cli.geometry.camera import project, transform_points
 from sphpose_cli.geometry.rotations import angle_between, random_rotations
 from sphpose_cli.model.graph.fitting import (fit_pose, fit_pose_pnp, fit_pose_rgb, icp, kabsch,
                                              open3d_available, project_keypoints)
@@ -21,7 +21,7 @@ def test_noiseless_keypoints_recover_pose(rng):
         R, t = pose(rng)
         kp_m = rng.uniform(-0.08, 0.08, size=(9, 3))
         for thr in (None, 0.01):
-            R_est, t_est = fit_pose(kp_m, transform(kp_m, R, t), inlier_m=thr)
+            R_est, t_est = fit_pose(kp_m, transform_points(kp_m, R, t), inlier_m=thr)
             assert np.abs(R_est - R).max() < 1e-6 and np.abs(t_est - t).max() < 1e-6
 
 
@@ -36,7 +36,7 @@ def test_reflection_fix_gives_proper_rotation(rng):
 def test_weighted_kabsch_ignores_zero_weight(rng):
     R, t = pose(rng)
     src = rng.normal(size=(6, 3)) * 0.1
-    dst = transform(src, R, t)
+    dst = transform_points(src, R, t)
     dst[0] += 5.0
     w = np.array([0.0, 1, 1, 1, 1, 1])
     R_est, t_est = kabsch(src, dst, w)
@@ -47,7 +47,7 @@ def test_weighted_kabsch_ignores_zero_weight(rng):
 def test_robust_fit_rejects_outlier_keypoints(rng):
     R, t = pose(rng)
     kp_m = rng.uniform(-0.08, 0.08, size=(9, 3))
-    kp_c = transform(kp_m, R, t)
+    kp_c = transform_points(kp_m, R, t)
     kp_c[[2, 6]] += [[0.05, 0.0, 0.0], [0.0, -0.04, 0.03]]
     R_ls, _ = fit_pose(kp_m, kp_c)
     R_rb, t_rb = fit_pose(kp_m, kp_c, inlier_m=0.01)
@@ -59,7 +59,7 @@ def test_pnp_recovers_pose_from_exact_projections(rng):
     for _ in range(3):
         R, t = pose(rng)
         kp_m = rng.uniform(-0.08, 0.08, size=(9, 3))
-        uv = project(transform(kp_m, R, t), K)
+        uv = project(transform_points(kp_m, R, t), K)
         R_est, t_est = fit_pose_pnp(kp_m, uv, K)
         assert angle_between(R_est, R) < 1e-6 and np.abs(t_est - t).max() < 1e-6
 
@@ -67,7 +67,7 @@ def test_pnp_recovers_pose_from_exact_projections(rng):
 def test_pnp_with_one_outlier_and_project_keypoints(rng):
     R, t = pose(rng)
     kp_m = rng.uniform(-0.08, 0.08, size=(9, 3))
-    kp_c = transform(kp_m, R, t)
+    kp_c = transform_points(kp_m, R, t)
     uv = project_keypoints(kp_c, K)
     np.testing.assert_allclose(uv, project(kp_c, K))
     uv[4] += [40.0, -25.0]
@@ -79,7 +79,7 @@ def test_rgb_fit_keeps_pnp_when_votes_agree_and_rejects_a_far_pnp_depth(rng):
     R, t = pose(rng)
     kp_m = rng.uniform(-0.08, 0.08, size=(9, 3))
     kp_m[-1] = 0.0                                     # the centre keypoint is last
-    kp_c = transform(kp_m, R, t)
+    kp_c = transform_points(kp_m, R, t)
     R_est, t_est = fit_pose_rgb(kp_m, kp_c, K)         # consistent votes: the PnP pose
     assert angle_between(R_est, R) < 1e-6 and np.abs(t_est - t).max() < 1e-6
     # Votes whose 2D projections say depth z but whose 3D positions sit at z / 3 (as the
@@ -99,7 +99,7 @@ def test_rgb_fit_keeps_pnp_when_votes_agree_and_rejects_a_far_pnp_depth(rng):
 def _icp_case(rng):
     model = rng.uniform(-0.05, 0.05, size=(1500, 3)) * [1.0, 0.6, 0.3]
     R, t = pose(rng)
-    dst = transform(model, R, t)
+    dst = transform_points(model, R, t)
     dR = Rotation.from_rotvec([0.02, -0.025, 0.01]).as_matrix()    # ~2 degrees, then ~5 mm
     return model, dst, R, t, dR @ R, t + [0.004, -0.002, 0.003]
 

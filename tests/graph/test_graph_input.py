@@ -51,6 +51,21 @@ def test_without_depth_is_a_plane_and_seeded():
     np.testing.assert_array_equal(a.samples_uv, b.samples_uv)
 
 
+def test_stratified_sampler_builds_the_same_graph_on_its_samples():
+    """``sampler="stratified"`` changes only the samples: the grid is placed on them, lifted and
+    matched exactly as with Poisson-disc samples."""
+    from sphpose_cli.model.graph.sampling import stratified_mask_samples
+
+    cfg = GraphConfig.for_profile("mini")
+    mask, depth = mask_and_depth()
+    g = build_graph_input(mask, K, depth, 0.9, cfg, np.random.default_rng(2), "stratified")
+    np.testing.assert_array_equal(g.samples_uv, stratified_mask_samples(mask, cfg.num_samples,
+                                                                         np.random.default_rng(2)))
+    assert g.has_depth and len(np.unique(g.assignment)) == cfg.num_vertices
+    np.testing.assert_allclose(project(g.vertices_xyz, K), g.vertices_uv, atol=1e-9)
+    np.testing.assert_allclose(g.vertices_uv.min(0), g.samples_uv.min(0))
+
+
 def test_bad_inputs():
     cfg = GraphConfig.for_profile("mini")
     mask, depth = mask_and_depth()
@@ -58,6 +73,8 @@ def test_bad_inputs():
         build_graph_input(mask, K, depth[:10], 0.9, cfg, np.random.default_rng(0))
     with pytest.raises(SphposeError):
         build_graph_input(mask[None], K, None, 0.9, cfg, np.random.default_rng(0))
+    with pytest.raises(SphposeError, match="sampler"):
+        build_graph_input(mask, K, None, 0.9, cfg, np.random.default_rng(0), "grid")
 
 
 def test_profiles_and_validation():

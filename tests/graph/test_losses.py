@@ -1,11 +1,11 @@
-"""Chamfer (KD-tree gather) vs brute force, PVN3D keypoint L1, parameter loss."""
+"""The object stage's losses, N objects at once: Chamfer (KD-tree gather) vs brute force,
+PVN3D keypoint L1, the ADD / ADD-S point loss."""
 
-import numpy as np
+import pytest
 import torch
 
-from sphpose_cli.model.graph.losses import (camera_facing_points, chamfer_distance,
-                                            keypoint_offset_targets, kp_offset_l1_loss,
-                                            param_pose_loss)
+from sphpose_cli.model.graph.losses import (chamfer_distance, keypoint_offset_targets, kp_offset_l1_loss,
+                                            pose_point_loss)
 
 
 def brute_chamfer(a, b):
@@ -35,44 +35,71 @@ def test_chamfer_hand_computed():
     assert chamfer_distance(a, a).item() == 0.0
 
 
+def test_chamfer_of_n_objects_is_each_objects():
+    gen = torch.Generator().manual_seed(1)
+    a = torch.randn(3, 9, 3, generator=gen, dtype=torch.float64)
+    b = torch.randn(3, 5, 3, generator=gen, dtype=torch.float64)
+    got = chamfer_distance(a, b)
+    assert got.shape == (3,)
+    for i in range(3):
+        torch.testing.assert_close(got[i], brute_chamfer(a[i], b[i]), rtol=0, atol=1e-12)
+
+
 def test_kp_l1_matches_pvn3d_formula():
-    pred = torch.zeros(3, 2, 3)
-    target = torch.zeros(3, 2, 3)
-    target[0, 0] = torch.tensor([1.0, 2.0, 3.0])   # fg vertex, keypoint 0
-    target[2, 1] = torch.tensor([9.0, 9.0, 9.0])   # background vertex: ignored
-    labels = torch.tensor([True, True, False])
+    pred = torch.zeros(1, 3, 2, 3)
+    target = torch.zeros(1, 3, 2, 3)
+    target[0, 0, 0] = torch.tensor([1.0, 2.0, 3.0])   # fg vertex, keypoint 0
+    target[0, 2, 1] = torch.tensor([9.0, 9.0, 9.0])   # background vertex: ignored
+    labels = torch.tensor([[True, True, False]])
     loss = kp_offset_l1_loss(pred, target, labels)
     # kp0: 6 / (2 vertices · 3 + 1e-3); kp1: 0 → mean
-    assert abs(loss.item() - 0.5 * 6 / (6 + 1e-3)) < 1e-7
-    all_fg = kp_offset_l1_loss(pred, target)
-    assert abs(all_fg.item() - 0.5 * (6 / (9 + 1e-3) + 27 / (9 + 1e-3))) < 1e-6
+    assert loss.item() == pytest.approx(0.5 * 6 / (6 + 1e-3), rel=1e-6)
+    all_fg = kp_offset_l1_loss(pred, target, torch.ones(1, 3, dtype=torch.bool))
+    assert all_fg.item() == pytest.approx(0.5 * (6 / (9 + 1e-3) + 27 / (9 + 1e-3)), rel=1e-6)
+
+
+def test_kp_l1_is_the_mean_of_the_objects_and_zero_without_foreground():
+    pred = torch.zeros(2, 2, 1, 3)
+    target = torch.zeros(2, 2, 1, 3)
+    target[0, 0, 0] = torch.tensor([3.0, 0.0, 0.0])    # object 0: |3| over 1 fg vertex · 3 coords
+    target[1, :, 0] = 5.0                             # object 1 has no foreground vertex
+    labels = torch.tensor([[True, False], [False, False]])
+    assert kp_offset_l1_loss(pred, target, labels).item() == pytest.approx(0.5 * 3 / (3 + 1e-3), rel=1e-6)
 
 
 def test_keypoint_targets_sign_and_detach():
-    v = torch.tensor([[0.0, 0, 1], [1, 0, 1]], requires_grad=True)
-    kp = torch.tensor([[0.0, 1, 1]])
+    v = torch.tensor([[[0.0, 0, 1], [1, 0, 1]]], requires_grad=True)        # N = 1, V = 2
+    kp = torch.tensor([[[0.0, 1, 1]]])                                     # K + 1 = 1
     t = keypoint_offset_targets(v, kp)
-    torch.testing.assert_close(t, torch.tensor([[[0.0, 1, 0]], [[-1.0, 1, 0]]]))
-    torch.testing.assert_close(v.detach() + t[:, 0], kp.expand(2, 3))
+    assert t.shape == (1, 2, 1, 3)
+    torch.testing.assert_close(t[0], torch.tensor([[[0.0, 1, 0]], [[-1.0, 1, 0]]]))
+    torch.testing.assert_close(v.detach()[0] + t[0, :, 0], kp[0].expand(2, 3))
     assert not t.requires_grad
 
 
-def test_param_loss_zero_at_truth_and_translation_offset():
-    pts = torch.randn(50, 3, dtype=torch.float64)
-    R = torch.eye(3, dtype=torch.float64)
-    t = torch.tensor([0.1, 0.2, 0.7], dtype=torch.float64)
-    assert param_pose_loss(R, t, R, t, pts).item() == 0.0
-    shifted = t + torch.tensor([0.0, 0.0, 0.05], dtype=torch.float64)
-    assert abs(param_pose_loss(R, shifted, R, t, pts).item() - 0.05) < 1e-12
+def test_pose_point_loss_add_and_adds():
+    pts = torch.tensor([[[1.0, 0, 0], [-1.0, 0, 0]]])
+    Rz = torch.tensor([[[-1.0, 0, 0], [0, -1.0, 0], [0, 0, 1.0]]])      # 180° about z swaps the points
+    I3, t0 = torch.eye(3)[None], torch.zeros(1, 3)
+    d = torch.tensor([2.0])
+    assert float(pose_point_loss(Rz, t0, I3, t0, pts, torch.tensor([False]), d)) == pytest.approx(1.0)
+    assert float(pose_point_loss(Rz, t0, I3, t0, pts, torch.tensor([True]), d)) == pytest.approx(0.0)
+    t1 = torch.tensor([[0.0, 0.0, 0.5]])
+    assert float(pose_point_loss(I3, t1, I3, t0, pts, torch.tensor([True]), d)) == pytest.approx(0.25)
 
 
-def test_camera_facing_points_on_a_sphere():
-    rng = np.random.default_rng(0)
-    n = rng.normal(size=(2000, 3))
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    pts = 0.05 * n
-    t = np.array([0.0, 0.0, 0.5])
-    out = camera_facing_points(pts, n, np.eye(3), t, 300, rng)
-    assert out.shape == (300, 3)
-    # the visible cap of a sphere at distance d lies in front of z = d − r²/d
-    assert (out[:, 2] < 0.5 - 0.05 ** 2 / 0.5 + 1e-9).all()
+def test_pose_point_loss_of_n_objects_is_the_mean_of_each():
+    """Mixed symmetric / non-symmetric objects: the mean of the N = 1 losses."""
+    gen = torch.Generator().manual_seed(0)
+    R = torch.linalg.qr(torch.randn(3, 3, 3, generator=gen, dtype=torch.float64))[0]
+    R_gt = torch.linalg.qr(torch.randn(3, 3, 3, generator=gen, dtype=torch.float64))[0]
+    t, t_gt = torch.randn(3, 3, generator=gen, dtype=torch.float64), torch.zeros(3, 3, dtype=torch.float64)
+    pts = torch.randn(3, 20, 3, generator=gen, dtype=torch.float64)
+    sym = torch.tensor([True, False, True])
+    diam = torch.tensor([0.1, 0.2, 0.3], dtype=torch.float64)
+    one = [pose_point_loss(R[i:i + 1], t[i:i + 1], R_gt[i:i + 1], t_gt[i:i + 1], pts[i:i + 1], sym[i:i + 1],
+                           diam[i:i + 1]) for i in range(3)]
+    torch.testing.assert_close(pose_point_loss(R, t, R_gt, t_gt, pts, sym, diam), torch.stack(one).mean())
+    # ADD-S ≤ ADD for the symmetric ones (the nearest point is at most the corresponding one)
+    add = pose_point_loss(R[:1], t[:1], R_gt[:1], t_gt[:1], pts[:1], torch.tensor([False]), diam[:1])
+    assert one[0] <= add

@@ -3,7 +3,7 @@ depth)."""
 
 import numpy as np
 
-from sphpose_cli.geometry.camera import transform
+from sphpose_cli.geometry.camera import transform_points
 from sphpose_cli.geometry.rotations import angle_between, random_rotations
 from sphpose_cli.model.graph import (GraphConfig, build_graph_input, fit_pose, fit_pose_pnp,
                                      object_keypoints, project_keypoints, vote_keypoints)
@@ -26,7 +26,7 @@ def test_noiseless_offsets_give_the_pose_with_depth():
     cfg = GraphConfig.for_profile("mini")
     kp_m, R, t, mask, depth = _case(0)
     g = build_graph_input(mask, K, depth, 0.8, cfg, np.random.default_rng(0))
-    kp_c = transform(kp_m, R, t)
+    kp_c = transform_points(kp_m, R, t)
     off = kp_c[None] - g.vertices_xyz[:, None]
     votes = vote_keypoints(g.vertices_xyz, off, cfg, voters=g.in_mask)
     np.testing.assert_allclose(votes, kp_c, atol=1e-9)
@@ -38,7 +38,7 @@ def test_noiseless_offsets_give_the_pose_without_depth():
     cfg = GraphConfig.for_profile("mini")
     kp_m, R, t, mask, _ = _case(1)
     g = build_graph_input(mask, K, None, 0.8, cfg, np.random.default_rng(0))
-    kp_c = transform(kp_m, R, t)
+    kp_c = transform_points(kp_m, R, t)
     votes = vote_keypoints(g.vertices_xyz, kp_c[None] - g.vertices_xyz[:, None], cfg)
     R_est, t_est = fit_pose_pnp(kp_m, project_keypoints(votes, K), K)
     assert angle_between(R_est, R) < 1e-6 and np.abs(t_est - t).max() < 1e-6

@@ -1,5 +1,5 @@
 """PoseNet: forward+backward reaches every used parameter, every variant trains and predicts,
-determinism; the batched graph adapter equals the graph package's per-object decoder."""
+each loss weight scales its own term, determinism, N objects = N single objects."""
 
 from __future__ import annotations
 
@@ -8,8 +8,7 @@ import pytest
 import torch
 
 from sphpose_cli.geometry.rotations import is_rotation
-from sphpose_cli.model.batched_graph import decode_batched, graph_input
-from sphpose_cli.model.network import STAGES, build_model
+from sphpose_cli.model.network import STAGES, _np_mask, build_model
 
 VARIANTS = {
     "paper": [],
@@ -71,10 +70,22 @@ def _used_modules(tiny, extra):
     return {n for n in ("rot_head", "baseline", "decoder", "point_head") if getattr(net, n) is not None}
 
 
-def test_losses_match_the_weights(tiny):
-    _, _, out = _train_step(tiny, ["loss.w_seg=0.5", "loss.w_sph=0", "loss.w_cd=2", "loss.w_kp=3"])
-    expect = 0.5 * out["loss_seg"] + 2 * out["loss_cd"] + 3 * out["loss_kp"]
-    assert torch.allclose(out["loss"], expect, rtol=1e-5)
+WEIGHTS = {"loss_seg": "w_seg", "loss_sph": "w_sph", "loss_cd": "w_cd", "loss_kp": "w_kp", "loss_param": "w_param"}
+
+
+@pytest.mark.parametrize("extra", [[], ["model.target=parameter"]])
+def test_each_weight_scales_its_own_term_only(tiny, extra):
+    """With one weight at 1 and the others at 0 the total is that term (to the bit); every
+    term is reported and none is identically zero for a variant that trains it."""
+    zeros = [f"loss.{w}=0" for w in WEIGHTS.values()]
+    base = _train_step(tiny, extra + zeros)[2]
+    assert base["loss"] == 0 and set(base) == {"loss", *WEIGHTS} - ({"loss_param"} if not extra else set())
+    for term, w in WEIGHTS.items():
+        if term not in base:
+            continue
+        out = _train_step(tiny, extra + zeros + [f"loss.{w}=1"])[2]
+        assert torch.equal(out["loss"], out[term]) and out[term] > 0, term
+        assert torch.equal(out[term], base[term]), term                # the weights do not change the terms
 
 
 def test_deterministic_with_a_fixed_seed(tiny):
@@ -110,22 +121,30 @@ def test_predicted_masks_path_runs(tiny):
     assert np.array_equal(m, batch["instances"][0][0]["mask"].numpy())
 
 
-def test_batched_decoder_equals_per_object_decoder(tiny):
+@pytest.mark.parametrize("extra", [[], ["model.regression=cnn"], ["model.target=parameter"],
+                                   ["model.use_sphere=false", "model.global_feature=4"]])
+def test_object_stage_of_n_objects_equals_each_object_alone(tiny, extra, monkeypatch):
+    """What PoseNet runs: its object stage on the batch's 4 objects (2 images) gives each object
+    what it gives that object alone (N = 1), the graphs being the same."""
     torch.manual_seed(0)
-    net = build_model(tiny.config("model.target=parameter"), tiny.meta())
+    net = build_model(tiny.config(*extra), tiny.meta()).eval()
     batch = tiny.batch()
-    seg = net.seg.eval()(batch["rgb"])
-    rng = np.random.default_rng(0)
-    objs = [(b, inst["mask"].numpy()) for b in range(2) for inst in batch["instances"][b]]
-    graphs = [graph_input(mk, batch["K"][b].double().numpy(), batch["depth"][b, 0].numpy(), 0.5,
-                          net.cfg.graph, rng, "stratified") for b, mk in objs]
-    sph = torch.randn(len(objs), net.cfg.graph.num_vertices, net.c_sph)
-    idx = torch.tensor([b for b, _ in objs])
-    out = decode_batched(net.decoder, seg["taps"], idx, (48, 64), graphs, sph)
-    for i, (b, _) in enumerate(objs):
-        ref = net.decoder([t[b:b + 1] for t in seg["taps"]], (48, 64), graphs[i], sph[i])
-        for k in ("vertices", "kp_offsets", "uv", "centre", "params"):
-            assert torch.allclose(out[k][i], ref[k], atol=1e-5), k
+    objs = [dict(b=b, cls=int(i["cls"]), mask=_np_mask(i["mask"])) for b, lst in enumerate(batch["instances"])
+            for i in lst]
+    depth = batch["depth"][:, 0].numpy()
+    with torch.no_grad():
+        seg = net.seg(batch["rgb"])
+        rngs = [np.random.default_rng(10 + i) for i in range(len(objs))]
+        one = [net._objects(seg, [o], batch["K"], depth, r) for o, r in zip(objs, rngs)]
+        graphs = iter([o["graphs"][0] for o in one])
+        monkeypatch.setattr("sphpose_cli.model.network.build_graph_input", lambda *a, **k: next(graphs))
+        all_ = net._objects(seg, objs, batch["K"], depth, np.random.default_rng(0))   # the same graphs
+    for i, single in enumerate(one):
+        for k in ("R_coarse", "R_ray", "boxes"):
+            torch.testing.assert_close(all_[k][i], single[k][0], rtol=0, atol=1e-5, msg=k)
+        for k, v in all_["heads"].items():
+            if v is not None:
+                torch.testing.assert_close(v[i], single["heads"][k][0], rtol=0, atol=1e-5, msg=k)
 
 
 def test_refine_off_at_inference_keeps_the_refined_centre(tiny):

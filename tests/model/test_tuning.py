@@ -8,10 +8,12 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from sphpose_cli.model import instances as I
+from sphpose_cli.model.crops import grid_sample_per_image
 from sphpose_cli.model.graph import meanshift_mode
 from sphpose_cli.model.graph.voting import meanshift_modes
+from sphpose_cli.model.heads import GlobalContext
 from sphpose_cli.model.network import _np_mask, build_model
+from sphpose_cli.model.poses import final_pose
 
 
 def test_grid_sample_per_image_equals_per_image_calls():
@@ -20,17 +22,17 @@ def test_grid_sample_per_image_equals_per_image_calls():
     idx = torch.tensor([2, 0, 2, 2, 1, 0])
     grid = torch.rand(6, 4, 3, 2, generator=g) * 2.4 - 1.2            # some points off the map
     for mode in ("zeros", "border"):
-        got = I.grid_sample_per_image(maps, idx, grid, mode)
+        got = grid_sample_per_image(maps, idx, grid, mode)
         want = torch.cat([F.grid_sample(maps[b:b + 1], grid[i:i + 1], padding_mode=mode, align_corners=False)
                           for i, b in enumerate(idx.tolist())])
         torch.testing.assert_close(got, want, rtol=0, atol=1e-6)
-    assert I.grid_sample_per_image(maps, idx[:0], grid[:0]).shape == (0, 5, 4, 3)
+    assert grid_sample_per_image(maps, idx[:0], grid[:0]).shape == (0, 5, 4, 3)
 
 
 def test_grid_sample_per_image_gradient_reaches_only_sampled_images():
     maps = torch.zeros(3, 2, 4, 4, requires_grad=True)
     grid = torch.zeros(2, 1, 1, 2)                                     # the map centre
-    I.grid_sample_per_image(maps, torch.tensor([1, 1]), grid).sum().backward()
+    grid_sample_per_image(maps, torch.tensor([1, 1]), grid).sum().backward()
     per_image = maps.grad.abs().sum(dim=(1, 2, 3))
     assert per_image[0] == 0 and per_image[2] == 0
     # two look-ups at the centre of a 4×4 map: weight 1/4 on each of the 4 middle cells, ×2 objects
@@ -39,7 +41,7 @@ def test_grid_sample_per_image_gradient_reaches_only_sampled_images():
 
 def test_global_context_ignores_invalid_vertices_and_order():
     torch.manual_seed(0)
-    ctx = I.GlobalContext(4, 8, 3)
+    ctx = GlobalContext(4, 8, 3)
     h = torch.randn(2, 6, 4)
     valid = torch.tensor([[1, 1, 0, 1, 0, 0], [0, 0, 0, 0, 0, 0]], dtype=torch.bool)
     out = ctx(h, valid)
@@ -51,7 +53,10 @@ def test_global_context_ignores_invalid_vertices_and_order():
     torch.testing.assert_close(out[1], ctx.net(h[1]).amax(dim=0))        # no valid vertex: all of them
 
 
-def test_kp_relative_subtracts_the_vertex_offset_from_the_centroid(tiny):
+def test_kp_relative_votes_are_centre_plus_the_raw_output(tiny):
+    """With ``kp_relative`` every vertex votes the centroid + (raw head output) · diameter, so
+    a vertex's own position no longer enters its vote. The raw output is the same network's
+    with ``kp_relative=false`` (same seed, same graphs): a vote there is vertex + output · d."""
     batch = tiny.batch()
     heads = {}
     for rel in (True, False):
@@ -63,13 +68,13 @@ def test_kp_relative_subtracts_the_vertex_offset_from_the_centroid(tiny):
             out = net._objects(net.seg(batch["rgb"]), objs, batch["K"], batch["depth"][:, 0].numpy(),
                                np.random.default_rng(0))
         heads[rel] = out["heads"]
-    h, d = heads[False], net.diam[out["cls"] - 1][:, None, None]
-    rel = (h["init"] + h["off"] * d - h["centre"][:, None]) / d
-    torch.testing.assert_close(heads[True]["kp"], h["kp"] - rel[:, :, None])
-    # so a vertex's vote vertex + kp·d is centre + (raw output)·d
-    votes = h["init"] + h["off"] * d
-    torch.testing.assert_close(votes[:, :, None] + heads[True]["kp"] * d[..., None],
-                               h["centre"][:, None, None] + h["kp"] * d[..., None], atol=1e-6, rtol=0)
+    raw, d = heads[False], net.diam[out["cls"] - 1][:, None, None, None]
+    votes = heads[True]["vertices"][:, :, None] + heads[True]["kp_offsets"] * d
+    torch.testing.assert_close(votes, raw["centre"][:, None, None] + raw["kp_offsets"] * d, atol=1e-6, rtol=0)
+    torch.testing.assert_close(heads[True]["vertices"], raw["vertices"])   # the deformation is untouched
+    # the off mode: votes differ from vertex to vertex by the vertex positions themselves
+    off_votes = raw["vertices"][:, :, None] + raw["kp_offsets"] * d
+    assert not torch.allclose(off_votes, votes, atol=1e-4)
 
 
 def _gt_pose_through_fit(tiny, extra):
@@ -77,8 +82,8 @@ def _gt_pose_through_fit(tiny, extra):
     torch.manual_seed(0)
     net = build_model(tiny.config(*extra), tiny.meta()).eval()
     batch = tiny.batch(seed=3)
-    objs = [dict(b=b, cls=int(i["cls"]), mask=_np_mask(i["mask"]), R=i["R_m2c"], t=i["t_m2c"])
-            for b, lst in enumerate(batch["instances"]) for i in lst]
+    objs = [dict(b=b, cls=int(i["cls"]), obj_id=int(i["obj_id"]), mask=_np_mask(i["mask"]), R=i["R_m2c"],
+                 t=i["t_m2c"]) for b, lst in enumerate(batch["instances"]) for i in lst]
     depth_np = batch["depth"][:, 0].numpy()
     with torch.no_grad():
         out = net._objects(net.seg(batch["rgb"]), objs, batch["K"], depth_np, np.random.default_rng(0))
@@ -88,10 +93,13 @@ def _gt_pose_through_fit(tiny, extra):
     R_gt = torch.stack([o["R"] for o in objs])
     t_gt = torch.stack([o["t"] for o in objs])
     kp_cam = net.kp_model[ci] @ R_gt.transpose(1, 2) + t_gt[:, None]
-    h["kp"] = (kp_cam[:, None] - (h["init"] + h["off"] * d[..., 0])[:, :, None]) / d
+    h["kp_offsets"] = (kp_cam[:, None] - h["vertices"][:, :, None]) / d          # exact offsets, diameters
     err = 0.0
     for j, o in enumerate(objs):
-        R, t = net._final_pose(out, j, o, batch["K"][o["b"]].double().numpy(), depth_np)
+        R, t = final_pose(out, j, o["mask"], batch["K"][o["b"]].double().numpy(),
+                          depth_np[o["b"]] if net.cfg.model.use_depth else None,   # PnP without
+                          net.kp_model[ci[j]].double().numpy(), float(net.diam[ci[j]]),
+                          net.meta.model_points[o["obj_id"]], net.cfg)
         err = max(err, np.abs(R - o["R"].double().numpy()).max(), np.abs(t - o["t"].double().numpy()).max())
     return err
 

@@ -9,7 +9,7 @@ import torch
 from e3nn import o3
 
 from sphpose_cli.model.sphere import SphereConfig, build_rotation_head
-from sphpose_cli.model.sphere.head import rotation_6d_to_matrix
+from sphpose_cli.geometry.torch_rotations import rot6d_to_R as rotation_6d_to_matrix
 from sphpose_cli.model.sphere.projection import sphere_to_uv, uv_to_sphere
 from sphpose_cli.model.sphere.so3grid import R_to_index, cam_to_sphere_matrix
 

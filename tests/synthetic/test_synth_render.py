@@ -85,9 +85,9 @@ def test_overlay_draws_model_over_image():
     changed = np.any(over != img, axis=2)
     assert 100 < changed.sum() < H * W
     # pixels far from every projected model vertex stay untouched
-    from sphpose_cli.geometry.camera import project, transform
+    from sphpose_cli.geometry.camera import project, transform_points
 
-    uv = np.concatenate([project(transform(m.vertices, i.R_m2c, i.t_m2c), K) for m, i in zip(meshes[:2], insts[:2])])
+    uv = np.concatenate([project(transform_points(m.vertices, i.R_m2c, i.t_m2c), K) for m, i in zip(meshes[:2], insts[:2])])
     lo, hi = np.floor(uv.min(0)).astype(int) - 3, np.ceil(uv.max(0)).astype(int) + 3
     outside = np.ones((H, W), bool)
     outside[max(lo[1], 0):hi[1] + 1, max(lo[0], 0):hi[0] + 1] = False

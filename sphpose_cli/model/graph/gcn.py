@@ -13,8 +13,9 @@ import numpy as np
 import torch
 import torch.nn as nn
 
+from sphpose_cli.geometry.torch_rotations import rot6d_to_R
 from sphpose_cli.model.graph.config import GraphConfig
-from sphpose_cli.model.graph.graph_input import GraphInput
+from sphpose_cli.model.graph.graph_input import GraphInput, stack_graph_field
 from sphpose_cli.model.graph.grid_graph import GraphLevel, build_topology
 from sphpose_cli.model.graph.sampling import sample_feature_maps
 
@@ -49,12 +50,12 @@ def unpool_features(h: torch.Tensor, parents: torch.Tensor) -> torch.Tensor:
     """Unpooling: append one row per split edge, the mean of the edge's two ends.
 
     Args:
-        h: (V, C) per-vertex values (features, pixels or metres).
+        h: (..., V, C) per-vertex values (features, pixels or metres), e.g. N objects (N, V, C).
         parents: (E, 2) int64 edge ends in [0, V).
     Returns:
-        (V + E, C): rows [0, V) are ``h``; row V + k is ``(h[p_k0] + h[p_k1]) / 2``.
+        (..., V + E, C): rows [0, V) are ``h``; row V + k is ``(h[p_k0] + h[p_k1]) / 2``.
     """
-    return torch.cat([h, 0.5 * (h[parents[:, 0]] + h[parents[:, 1]])], dim=0)
+    return torch.cat([h, 0.5 * (h[..., parents[:, 0], :] + h[..., parents[:, 1], :])], dim=-2)
 
 
 class GraphConv(nn.Module):
@@ -71,40 +72,62 @@ class GraphConv(nn.Module):
         self.act = act
 
     def forward(self, h: torch.Tensor, adj: torch.Tensor) -> torch.Tensor:
-        """h: (V, c_in); adj: (V, V) sparse. Returns (V, c_out)."""
+        """h: (N, V, c_in) N objects on one topology; adj: (V, V) sparse. Returns (N, V, c_out).
+
+        The N objects are one (V, N·C) sparse product (the topology is static), not N small ones.
+        """
+        N, V, _ = h.shape
+
+        def spmm(x):
+            C = x.shape[-1]
+            y = torch.sparse.mm(adj, x.transpose(0, 1).reshape(V, N * C))
+            return y.reshape(V, N, C).transpose(0, 1)
+
         if self.w1.out_features <= self.w1.in_features:   # aggregate the narrower side
-            nb = torch.sparse.mm(adj, self.w1(h))
+            nb = spmm(self.w1(h))
         else:
-            nb = self.w1(torch.sparse.mm(adj, h))
+            nb = self.w1(spmm(h))
         out = self.w0(h) + nb
         return torch.relu(out) if self.act else out
-
-
-def rot6d_to_R(x: torch.Tensor) -> torch.Tensor:
-    """6D rotation representation (Zhou et al. 2019) to a matrix by Gram–Schmidt.
-
-    Args:
-        x: (..., 6) the first two columns (a1, a2) of the matrix, concatenated.
-    Returns:
-        (..., 3, 3) rotation with columns b1 = a1/|a1|, b2 ⟂ b1 in span(a1, a2), b3 = b1 × b2.
-    """
-    a1, a2 = x[..., :3], x[..., 3:6]
-    b1 = nn.functional.normalize(a1, dim=-1)
-    b2 = nn.functional.normalize(a2 - (b1 * a2).sum(-1, keepdim=True) * b1, dim=-1)
-    b3 = torch.cross(b1, b2, dim=-1)
-    return torch.stack([b1, b2, b3], dim=-1)
 
 
 def params_to_pose(params: torch.Tensor, centre_m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Direct-parameter head output to a pose.
 
     Args:
-        params: (9,) = 6D rotation (model → camera) ⊕ translation residual, metres.
-        centre_m: (3,) centroid of the level-0 vertices, camera frame, metres.
+        params: (..., 9) = 6D rotation (model → camera) ⊕ translation residual, metres.
+        centre_m: (..., 3) centroid of the level-0 vertices, camera frame, metres.
     Returns:
-        R_m2c (3, 3), t_m2c (3,) = centre_m + residual, metres.
+        R_m2c (..., 3, 3), t_m2c (..., 3) = centre_m + residual, metres.
     """
-    return rot6d_to_R(params[:6]), centre_m + params[6:9]
+    return rot6d_to_R(params[..., :6]), centre_m + params[..., 6:9]
+
+
+def vertex_inputs(feature_maps: list[torch.Tensor], img_idx: torch.Tensor, image_hw: tuple[int, int],
+                  graphs: list[GraphInput], sph_feat: torch.Tensor | None = None,
+                  xyz_scale: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Level-0 vertex input of N objects: CNN features at each vertex's assigned sample ⊕
+    ``sph_feat`` ⊕ the vertex coordinates centred on their centroid (÷ ``xyz_scale``).
+
+    Args:
+        feature_maps: list of (B, C_i, H_i, W_i) whole-image maps; img_idx: (N,) long.
+        image_hw: (H, W). graphs: N :class:`GraphInput`. sph_feat: (N, V, C_s) or None.
+        xyz_scale: (N,) metres or None (coordinates stay in metres).
+    Returns:
+        h (N, V, ΣC_i + C_s + 3), xyz (N, V, 3) metres camera frame, centre (N, 3) metres.
+    """
+    ref = feature_maps[0]
+    dev, dt = ref.device, ref.dtype
+    xyz = stack_graph_field(graphs, "vertices_xyz", dev, dt)
+    auv = stack_graph_field(graphs, "assigned_uv", dev, dt)
+    centre = xyz.mean(dim=1)
+    parts = [sample_feature_maps(feature_maps, img_idx, auv, image_hw)]
+    if sph_feat is not None:
+        parts.append(sph_feat.to(dt))
+    rel = xyz - centre[:, None]
+    if xyz_scale is not None:
+        rel = rel / xyz_scale.to(dev, dt)[:, None, None]
+    return torch.cat(parts + [rel], dim=2), xyz, centre
 
 
 class GraphDecoder(nn.Module):
@@ -117,9 +140,9 @@ class GraphDecoder(nn.Module):
     gives a deformation offset (3) and offsets to the K + 1 keypoints (3 each) per vertex; the
     pooled "parameter" head gives 6D rotation + translation residual (9).
 
-    One object per call (a loop over objects is the batching rule): the topology and its sparse
-    adjacencies are static and cached per device, so a call costs the GCN matmuls plus three
-    ``grid_sample`` look-ups.
+    N objects per call: the topology and its sparse adjacencies are static and cached per
+    device, so N objects cost one sparse product per layer (:class:`GraphConv`) plus three
+    ``grid_sample`` look-ups per map.
 
     Args:
         cfg: graph config.
@@ -167,54 +190,52 @@ class GraphDecoder(nn.Module):
             self._cache[key] = (adjs, parents)
         return self._cache[key]
 
-    def forward(self, feature_maps: list[torch.Tensor], image_hw: tuple[int, int],
-                graph: GraphInput, sph_feat: torch.Tensor | None = None) -> dict:
-        """Run the graph branch for one object.
+    def forward(self, feature_maps: list[torch.Tensor], img_idx: torch.Tensor, image_hw: tuple[int, int],
+                graphs: list[GraphInput], sph_feat: torch.Tensor | None = None,
+                xyz_scale: torch.Tensor | None = None) -> dict:
+        """Run the graph branch for N objects (N = 1 is the same call).
 
         Args:
-            feature_maps: list of (1, C_i, H_i, W_i) CNN maps, each covering the whole image.
-            image_hw: (H, W) image size, pixels (the frame of ``graph``'s uv).
-            graph: the object's :class:`GraphInput`.
-            sph_feat: (V0, sph_channels) spherical features at the vertices' 2D
+            feature_maps: list of (B, C_i, H_i, W_i) CNN maps, each covering the whole image.
+            img_idx: (N,) long, the image of each object.
+            image_hw: (H, W) image size, pixels (the frame of the graphs' uv).
+            graphs: the N objects' :class:`GraphInput`.
+            sph_feat: (N, V0, sph_channels) spherical features at the vertices' 2D
                 correspondences, or None when ``sph_channels == 0``.
+            xyz_scale: (N,) metres or None. The coordinate input ``xyz − centre`` is divided by
+                it and the outputs ``offsets``/``kp_offsets`` are in its unit (the network
+                passes the object diameters: O(1) inputs and outputs for any object size);
+                None: metres.
         Returns:
             dict with
-              ``vertices`` (V_f, 3) metres camera frame = ``init`` + ``offsets``;
-              ``init`` (V_f, 3) interpolated level-0 positions, metres;
-              ``offsets`` (V_f, 3) metres; ``kp_offsets`` (V_f, K+1, 3) metres, keypoint minus
-              vertex (a vertex votes ``vertices + kp_offsets``); ``uv`` (V_f, 2) pixels;
-              ``centre`` (3,) centroid of level-0 vertices; ``params`` (9,) when the
-              parameter head exists (see :func:`params_to_pose`).
+              ``vertices`` (N, V_f, 3) metres camera frame = ``init`` + ``offsets`` · scale;
+              ``init`` (N, V_f, 3) interpolated level-0 positions, metres;
+              ``offsets`` (N, V_f, 3); ``kp_offsets`` (N, V_f, K+1, 3), keypoint minus vertex
+              (a vertex votes ``vertices + kp_offsets · scale``); ``uv`` (N, V_f, 2) pixels;
+              ``centre`` (N, 3) centroid of level-0 vertices, metres; ``params`` (N, 9) when the
+              parameter head exists (see :func:`params_to_pose`), else None.
         """
         ref = feature_maps[0]
         dev, dt = ref.device, ref.dtype
         adjs, parents = self._topology(dev, dt)
-        xyz = torch.as_tensor(graph.vertices_xyz, device=dev, dtype=dt)
-        uv = torch.as_tensor(graph.vertices_uv, device=dev, dtype=dt)
-        centre = xyz.mean(dim=0)
-        feat = sample_feature_maps(feature_maps,
-                                   torch.as_tensor(graph.assigned_uv, device=dev, dtype=dt),
-                                   image_hw)
-        parts = [feat]
-        if self.sph_channels:
-            if sph_feat is None or sph_feat.shape != (len(xyz), self.sph_channels):
-                raise ValueError(f"sph_feat must be ({len(xyz)}, {self.sph_channels})")
-            parts.append(sph_feat.to(dt))
-        h = torch.cat(parts + [xyz - centre], dim=1)
+        N, V0 = len(graphs), self.levels[0].num_vertices
+        if self.sph_channels and (sph_feat is None or sph_feat.shape != (N, V0, self.sph_channels)):
+            raise ValueError(f"sph_feat must be ({N}, {V0}, {self.sph_channels})")
+        h, xyz, centre = vertex_inputs(feature_maps, img_idx, image_hw, graphs,
+                                       sph_feat if self.sph_channels else None, xyz_scale)
+        uv = stack_graph_field(graphs, "vertices_uv", dev, dt)
         pooled = None
         for g, layers in enumerate(self.groups):
             if g > 0:
                 p = parents[g - 1]
                 h, uv, xyz = unpool_features(h, p), unpool_features(uv, p), unpool_features(xyz, p)
-                h = torch.cat([h, sample_feature_maps(feature_maps, uv, image_hw)], dim=1)
+                h = torch.cat([h, sample_feature_maps(feature_maps, img_idx, uv, image_hw)], dim=2)
             for i, layer in enumerate(layers):
                 if g == len(self.groups) - 1 and i == len(layers) - 1:
-                    pooled = h.mean(dim=0)
+                    pooled = h.mean(dim=1)
                 h = layer(h, adjs[g])
-        offsets = h[:, :3]
-        out = {"vertices": xyz + offsets, "init": xyz, "offsets": offsets,
-               "kp_offsets": h[:, 3:].reshape(len(h), self.cfg.num_voted, 3), "uv": uv,
-               "centre": centre}
-        if self.param_head is not None:
-            out["params"] = self.param_head(pooled)
-        return out
+        offsets = h[..., :3]
+        vertices = xyz + offsets if xyz_scale is None else xyz + offsets * xyz_scale.to(dev, dt)[:, None, None]
+        return {"vertices": vertices, "init": xyz, "offsets": offsets,
+                "kp_offsets": h[..., 3:].reshape(h.shape[0], h.shape[1], self.cfg.num_voted, 3), "uv": uv,
+                "centre": centre, "params": None if self.param_head is None else self.param_head(pooled)}

@@ -5,20 +5,21 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from sphpose_cli.errors import SphposeError
 from sphpose_cli.model.graph.config import GraphConfig
 from sphpose_cli.model.graph.grid_graph import (GraphLevel, build_topology, fit_grid_to_points,
                                                 lift_vertices, vertex_depths)
 from sphpose_cli.model.graph.matching import match
-from sphpose_cli.model.graph.sampling import points_in_mask, poisson_disc_in_mask
+from sphpose_cli.model.graph.sampling import mask_samples, points_in_mask
 
 
 @dataclass
 class GraphInput:
     """The graph of one object, ready for :class:`GraphDecoder`.
 
-    samples_uv: (P, 2) float64 pixels (u, v), the Poisson-disc samples in the mask.
+    samples_uv: (P, 2) float64 pixels (u, v), the Poisson-disc (or stratified) samples in the mask.
     vertices_uv: (V, 2) float64 pixels of the level-0 grid vertices.
     vertices_xyz: (V, 3) float64 metres, camera frame (depth back-projection or the plane).
     assignment: (V,) int64, sample index filling each vertex.
@@ -52,8 +53,8 @@ class GraphInput:
 
 
 def build_graph_input(mask: np.ndarray, K: np.ndarray, depth_m: np.ndarray | None,
-                      mean_depth_m: float, cfg: GraphConfig,
-                      rng: np.random.Generator) -> GraphInput:
+                      mean_depth_m: float, cfg: GraphConfig, rng: np.random.Generator,
+                      sampler: str = "poisson") -> GraphInput:
     """Sample an object's mask, place the static grid on it, lift it to 3D and match.
 
     Args:
@@ -63,6 +64,8 @@ def build_graph_input(mask: np.ndarray, K: np.ndarray, depth_m: np.ndarray | Non
         mean_depth_m: plane depth without depth (the dataset's mean object depth), metres.
         cfg: graph config (grid size, sample count, top-N, matching).
         rng: numpy Generator: fresh at training, ``default_rng(seed)`` at evaluation.
+        sampler: ``poisson`` (the paper's Poisson-disc) | ``stratified`` (the vectorised
+            stand-in, ``model.sampler``); see ``sampling.mask_samples``.
     Returns:
         :class:`GraphInput`.
     """
@@ -72,10 +75,16 @@ def build_graph_input(mask: np.ndarray, K: np.ndarray, depth_m: np.ndarray | Non
     if depth_m is not None and depth_m.shape != mask.shape:
         raise SphposeError(f"depth {depth_m.shape} and mask {mask.shape} differ in size")
     levels = build_topology(cfg.grid_size, cfg.num_unpool)
-    samples = poisson_disc_in_mask(mask, cfg.num_samples, rng, cfg.poisson_candidates)
+    samples = mask_samples(mask, cfg.num_samples, rng, sampler, cfg.poisson_candidates)
     vuv = fit_grid_to_points(levels[0].uv_unit, samples)
     z = vertex_depths(vuv, depth_m, mask, mean_depth_m)
     xyz = lift_vertices(vuv, z, K)
     assign = match(vuv, samples, cfg.top_n, cfg.matching)
     has_depth = depth_m is not None and bool(np.any(mask & (depth_m > 0)))
     return GraphInput(samples, vuv, xyz, assign, points_in_mask(vuv, mask), levels, has_depth)
+
+
+def stack_graph_field(graphs: list[GraphInput], name: str, device, dtype=None):
+    """One field of N objects' graphs as a tensor with a leading N, e.g. ``vertices_xyz`` →
+    (N, V, 3), ``assigned_uv`` → (N, V, 2), ``in_mask`` → (N, V) (``dtype`` None keeps numpy's)."""
+    return torch.as_tensor(np.stack([getattr(g, name) for g in graphs]), device=device, dtype=dtype)

@@ -1,4 +1,5 @@
-"""Feature sampling (paper §3.3): Poisson-disc points inside a mask, bilinear feature look-up.
+"""Feature sampling (paper §3.3): Poisson-disc (or stratified) points inside a mask, bilinear
+feature look-up for N objects.
 
 Pixel convention (``geometry/camera.py``): the centre of pixel (row r, col c) is at (u, v) =
 (c, r). A feature map of size (H_f, W_f) covering an (H, W) image has cells of
@@ -14,10 +15,13 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from scipy.stats import qmc
 
 from sphpose_cli.errors import SphposeError
+from sphpose_cli.model.crops import grid_sample_per_image
+
+#: ``model.sampler`` values: scipy's Poisson-disc (the paper's) or the stratified stand-in.
+SAMPLERS = ("poisson", "stratified")
 
 # Bridson's maximal Poisson-disc sets in 2D hold about 0.55–0.65 points per r² of area;
 # aiming at 0.5 leaves a margin so that one fill usually yields ≥ n points.
@@ -89,39 +93,87 @@ def poisson_disc_in_mask(mask: np.ndarray, n: int, rng: np.random.Generator,
     return np.concatenate([pts, more], axis=0)
 
 
+def stratified_mask_samples(mask: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Exactly ``n`` well-spread random points on a mask (stratified / jittered-grid sampling).
+
+    A vectorised stand-in for :func:`poisson_disc_in_mask` (``model.sampler=stratified``):
+    scipy's ``qmc.PoissonDisk`` runs a Python loop per point (≈0.1 s per object on 2 cores),
+    which alone would exceed the ``mini`` training budget. Every mask pixel gets a uniform jitter
+    inside itself; a square grid of side ``s`` (random offset) keeps one random point per
+    occupied cell; ``s`` is chosen for ≈1.3·n cells and shrinks by 0.8 until ≥ n are occupied;
+    n of them are kept at random. Masks with fewer than n pixels repeat pixels (fresh jitter).
+
+    Args:
+        mask: (H, W) bool, at least one True pixel. n: points. rng: numpy Generator.
+    Returns:
+        (n, 2) float64 pixels (u, v), all on True pixels of ``mask``.
+    Raises:
+        SphposeError: on an empty mask.
+    """
+    rows, cols = np.nonzero(np.asarray(mask, bool))
+    A = len(rows)
+    if A == 0:
+        raise SphposeError("stratified_mask_samples: empty mask")
+    base = np.stack([cols, rows], axis=1).astype(np.float64)
+    s = np.sqrt(A / (1.3 * n))
+    for _ in range(8):
+        if A < n:
+            break
+        pts = base + rng.uniform(-0.5, 0.5, size=(A, 2)) * 0.999   # 0.999: stay inside the pixel
+        cell = np.floor((pts + rng.uniform(0, s, size=2)) / s).astype(np.int64)
+        key = cell[:, 0] * 1_000_003 + cell[:, 1]
+        perm = rng.permutation(A)
+        _, first = np.unique(key[perm], return_index=True)
+        if len(first) >= n:
+            pick = perm[first[rng.choice(len(first), size=n, replace=False)]]
+            return pts[np.sort(pick)]
+        s *= 0.8
+    pick = rng.integers(0, A, size=n)
+    return base[pick] + rng.uniform(-0.5, 0.5, size=(n, 2)) * 0.999
+
+
+def mask_samples(mask: np.ndarray, n: int, rng: np.random.Generator, sampler: str = "poisson",
+                 ncandidates: int = 15) -> np.ndarray:
+    """``n`` points on a mask by ``sampler`` (:data:`SAMPLERS`): (n, 2) float64 pixels (u, v)."""
+    if sampler == "poisson":
+        return poisson_disc_in_mask(mask, n, rng, ncandidates)
+    if sampler == "stratified":
+        return stratified_mask_samples(mask, n, rng)
+    raise SphposeError(f"model.sampler must be one of {SAMPLERS}, got {sampler!r}")
+
+
 def uv_to_grid(uv: torch.Tensor, image_hw: tuple[int, int]) -> torch.Tensor:
     """Pixel coordinates to ``grid_sample`` coordinates (align_corners=False), any map size.
 
     Args:
-        uv: (N, 2) float pixels (u, v), pixel centres at integers.
+        uv: (..., 2) float pixels (u, v), pixel centres at integers.
         image_hw: (H, W) of the image the pixels refer to.
     Returns:
-        (1, 1, N, 2) normalised (x, y) in [-1, 1] at the image's outer pixel edges.
+        (..., 2) normalised (x, y), -1 and 1 at the image's outer pixel edges.
     """
     H, W = image_hw
     scale = uv.new_tensor([2.0 / W, 2.0 / H])
-    return ((uv + 0.5) * scale - 1.0).view(1, 1, -1, 2)
+    return (uv + 0.5) * scale - 1.0
 
 
-def sample_feature_maps(feature_maps: list[torch.Tensor], uv: torch.Tensor,
+def sample_feature_maps(feature_maps: list[torch.Tensor], img_idx: torch.Tensor, uv: torch.Tensor,
                         image_hw: tuple[int, int]) -> torch.Tensor:
-    """Bilinear look-up of multi-scale feature maps at pixel positions, concatenated.
+    """Bilinear look-up of whole-image multi-scale maps at N objects' pixels, concatenated.
+
+    One ``grid_sample`` call per map for all objects (``crops.grid_sample_per_image``); outside
+    the outermost cell centres values are clamped (``border``).
 
     Args:
-        feature_maps: list of (1, C_i, H_i, W_i) float tensors, each covering the whole image
+        feature_maps: list of (B, C_i, H_i, W_i) float tensors, each covering the whole image
             (stride ``H / H_i``; non-integer strides are fine).
-        uv: (N, 2) float pixels (u, v) of the image, pixel centres at integers.
+        img_idx: (N,) long, the image of each object.
+        uv: (N, P, 2) float pixels (u, v) of the image, pixel centres at integers.
         image_hw: (H, W) image size in pixels.
     Returns:
-        (N, ΣC_i) features, differentiable w.r.t. the maps (and uv).
+        (N, P, ΣC_i) features, differentiable w.r.t. the maps (and uv).
     """
     if not feature_maps:
         raise SphposeError("sample_feature_maps: no feature maps")
-    grid = uv_to_grid(uv.to(feature_maps[0].dtype), image_hw)
-    out = []
-    for fm in feature_maps:
-        if fm.dim() != 4 or fm.shape[0] != 1:
-            raise SphposeError(f"feature map must be (1, C, H, W), got {tuple(fm.shape)}")
-        s = F.grid_sample(fm, grid, mode="bilinear", padding_mode="border", align_corners=False)
-        out.append(s[0, :, 0, :].transpose(0, 1))
-    return torch.cat(out, dim=1)
+    grid = uv_to_grid(uv, image_hw)[:, :, None, :]                                   # (N, P, 1, 2)
+    vals = [grid_sample_per_image(m, img_idx, grid, "border")[..., 0].transpose(1, 2) for m in feature_maps]
+    return torch.cat(vals, dim=2)

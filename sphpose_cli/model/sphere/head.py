@@ -20,6 +20,7 @@ from torch import nn
 from torch.nn import functional as Fn
 from torch.utils.checkpoint import checkpoint
 
+from sphpose_cli.geometry.torch_rotations import rot6d_to_R
 from sphpose_cli.model.sphere.config import SphereConfig
 from sphpose_cli.model.sphere.fourier import SO3Fourier
 from sphpose_cli.model.sphere.layers import S2Conv, SO3Act, SO3Conv
@@ -131,17 +132,6 @@ class SphericalHead(nn.Module):
         return sample_alpha_beta_map(out["point_feat"], uv_to_sphere(uv, self.cfg.proj_radius))
 
 
-def rotation_6d_to_matrix(x: torch.Tensor) -> torch.Tensor:
-    """Zhou et al. 2019: (..., 6) -> (..., 3, 3) by Gram-Schmidt on two columns ``a1, a2``.
-
-    Columns ``b1 = a1/|a1|``, ``b2 = normalise(a2 - (b1.a2) b1)``, ``b3 = b1 x b2``.
-    """
-    a1, a2 = x[..., :3], x[..., 3:]
-    b1 = Fn.normalize(a1, dim=-1)
-    b2 = Fn.normalize(a2 - (b1 * a2).sum(-1, keepdim=True) * b1, dim=-1)
-    return torch.stack([b1, b2, torch.cross(b1, b2, dim=-1)], dim=-1)
-
-
 class MLPHead(nn.Module):
     """1x1 conv, global avg+max pool, MLP to 6D, Gram-Schmidt: the ablation's "MLP" row."""
 
@@ -160,7 +150,7 @@ class MLPHead(nn.Module):
     def forward(self, feat: torch.Tensor) -> dict:
         x = self.conv(feat)
         pooled = torch.cat([x.mean(dim=(2, 3)), x.amax(dim=(2, 3))], dim=1)
-        return {"R": rotation_6d_to_matrix(self.mlp(pooled)), "point_feat": x}
+        return {"R": rot6d_to_R(self.mlp(pooled)), "point_feat": x}
 
     def loss(self, out: dict, R_gt: torch.Tensor) -> torch.Tensor:
         """Mean squared Frobenius distance ``|R - R_gt|_F^2`` (= 4 (1 - cos angle))."""

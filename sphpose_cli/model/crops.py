@@ -1,0 +1,96 @@
+"""Per-object look-ups in per-image maps (step 1 of the object stage): crop boxes, square crops,
+bilinear samples of N objects' points, each in its own image, one ``grid_sample`` call per map.
+
+Crop boxes are squares in pixels ``(c_u, c_v, side)`` around a mask's bounding box; crop
+coordinates are ``grid_sample``'s ([-1, 1], u right, v down; ``x = (u − c_u) / (side / 2)``),
+the frame of the rotation head's ``sample_points``. Rotations from a crop are allocentric
+(``geometry.torch_rotations.ray_rotation``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+
+def mask_boxes(masks: list[np.ndarray], margin: float) -> np.ndarray:
+    """Square crop boxes around masks.
+
+    Args:
+        masks: N (H, W) bool masks, each non-empty.
+        margin: relative margin on each side of the bounding box's longer side.
+    Returns:
+        (N, 3) float64 ``(c_u, c_v, side)`` pixels; side = (1 + 2·margin)·max(w, h), ≥ 4.
+    """
+    out = np.zeros((len(masks), 3))
+    for i, m in enumerate(masks):
+        rows, cols = np.nonzero(m)
+        u0, u1, v0, v1 = cols.min() - 0.5, cols.max() + 0.5, rows.min() - 0.5, rows.max() + 0.5
+        side = max(u1 - u0, v1 - v0) * (1 + 2 * margin)
+        out[i] = (0.5 * (u0 + u1), 0.5 * (v0 + v1), max(side, 4.0))
+    return out
+
+
+def crop_maps(maps: torch.Tensor, img_idx: torch.Tensor, boxes: torch.Tensor, size: int,
+              image_hw: tuple[int, int] | None = None) -> torch.Tensor:
+    """Bilinear square crops of per-image maps (one ``grid_sample`` call for all boxes).
+
+    Args:
+        maps: (B, C, h, w) maps covering the whole (H, W) image (any resolution).
+        img_idx: (N,) long image of each box. boxes: (N, 3) ``(c_u, c_v, side)`` image pixels.
+        size: S, crop side in cells. image_hw: (H, W) of the image the boxes are in; default
+            the maps' own size.
+    Returns:
+        (N, C, S, S); outside the image zeros.
+    """
+    B, C = maps.shape[:2]
+    H, W = image_hw if image_hw is not None else maps.shape[-2:]
+    N = boxes.shape[0]
+    t = (2 * torch.arange(size, device=maps.device, dtype=maps.dtype) + 1) / size - 1     # (S,)
+    bx = boxes.to(maps)
+    u = bx[:, None, 0] + t[None] * bx[:, None, 2] / 2                                      # (N, S)
+    v = bx[:, None, 1] + t[None] * bx[:, None, 2] / 2
+    gx = (2 * u + 1) / W - 1
+    gy = (2 * v + 1) / H - 1
+    grid = torch.stack([gx[:, None, :].expand(N, size, size), gy[:, :, None].expand(N, size, size)], -1)
+    return grid_sample_per_image(maps, img_idx, grid, "zeros")
+
+
+def grid_sample_per_image(maps: torch.Tensor, img_idx: torch.Tensor, grid: torch.Tensor,
+                          padding_mode: str = "zeros") -> torch.Tensor:
+    """Bilinear look-ups of per-object grids in their own image's map, one ``grid_sample`` call.
+
+    The objects of each image are laid side by side in a padded (B, N_max·h, w, 2) grid, so the
+    backward pass writes the maps' gradient once (slicing ``maps[b:b+1]`` per image costs a
+    full-size zero fill of the gradient per slice, which dominated the CPU step time).
+
+    Args:
+        maps: (B, C, H, W). img_idx: (N,) long, image of each object.
+        grid: (N, h, w, 2) ``grid_sample`` coordinates (align_corners=False) in [-1, 1].
+        padding_mode: ``zeros`` | ``border``.
+    Returns:
+        (N, C, h, w), equal to ``grid_sample(maps[img_idx[i]:…+1], grid[i:i+1])`` per object.
+    """
+    B, C = maps.shape[:2]
+    N, h, w, _ = grid.shape
+    if N == 0:
+        return maps.new_zeros((0, C, h, w))
+    idx = img_idx.to(maps.device).long()
+    counts = torch.bincount(idx, minlength=B)
+    n_max = int(counts.max())
+    order = torch.argsort(idx, stable=True)
+    starts = torch.cumsum(counts, 0) - counts
+    slot = torch.empty_like(idx)
+    slot[order] = torch.arange(N, device=idx.device) - starts[idx[order]]
+    big = grid.new_full((B, n_max, h, w, 2), -2.0)
+    big[idx, slot] = grid.to(big.dtype)
+    s = F.grid_sample(maps, big.reshape(B, n_max * h, w, 2), mode="bilinear", padding_mode=padding_mode,
+                      align_corners=False)                                              # (B, C, n_max·h, w)
+    s = s.reshape(B, C, n_max, h, w)
+    return s[idx, :, slot]
+
+
+def uv_to_crop(uv: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
+    """Pixels (N, P, 2) → crop coordinates (N, P, 2) of boxes (N, 3)."""
+    return (uv - boxes[:, None, :2]) / (boxes[:, None, 2:3] / 2)

@@ -1,0 +1,89 @@
+"""Per-object pose heads outside the graph branch: the baseline (direct 6D + translation
+regression from the crop, the paper's "baseline") with its decoding, and the PointNet-style
+global object descriptor fed to every vertex (``model.global_feature``). All take N objects."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+from sphpose_cli.geometry.torch_rotations import ray_rotation, rot6d_to_R
+
+
+class BaselineHead(nn.Module):
+    """Direct pose regression from the pooled crop features (the paper's "baseline").
+
+    Output per crop: allocentric 6D rotation and ``(du, dv, dz)``: the projected centre is
+    ``c + (du, dv)·side/2`` and ``z = z_ref · exp(dz)``.
+    """
+
+    def __init__(self, c_in: int, hidden: int):
+        super().__init__()
+        self.conv = nn.Sequential(nn.Conv2d(c_in, hidden, 3, padding=1), nn.ReLU(inplace=True),
+                                  nn.Conv2d(hidden, hidden, 3, stride=2, padding=1), nn.ReLU(inplace=True))
+        self.mlp = nn.Sequential(nn.Linear(2 * hidden, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, 9))
+        with torch.no_grad():
+            self.mlp[-1].weight.mul_(0.01)
+            self.mlp[-1].bias.copy_(torch.tensor([1.0, 0, 0, 0, 1.0, 0, 0, 0, 0]))
+
+    def forward(self, crop: torch.Tensor) -> torch.Tensor:
+        """crop (N, C, S, S) → (N, 9)."""
+        x = self.conv(crop)
+        return self.mlp(torch.cat([x.mean(dim=(2, 3)), x.amax(dim=(2, 3))], dim=1))
+
+
+def baseline_pose(params: torch.Tensor, boxes: torch.Tensor, z_ref: torch.Tensor,
+                  K: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Decode :class:`BaselineHead` output to ``R_m2c`` (N, 3, 3), ``t_m2c`` (N, 3) metres.
+
+    Args:
+        params: (N, 9); boxes: (N, 3) pixels; z_ref: (N,) metres; K: (N, 3, 3).
+    """
+    # The clamps bound the decoded centre to ±2 half-sides of the crop centre and z to
+    # z_ref·e^±2: an untrained head cannot send the pose (and the point loss) to infinity.
+    c = boxes[:, :2] + params[:, 6:8].clamp(-2, 2) * boxes[:, 2:3] / 2
+    z = z_ref * torch.exp(params[:, 8].clamp(-2, 2))
+    x = (c[:, 0] - K[:, 0, 2]) / K[:, 0, 0] * z
+    y = (c[:, 1] - K[:, 1, 2]) / K[:, 1, 1] * z
+    R = ray_rotation(boxes[:, :2], K) @ rot6d_to_R(params[:, :6])
+    return R, torch.stack([x, y, z], -1)
+
+
+
+def reference_depth(mask: np.ndarray, depth_m: np.ndarray | None, diam_m: float, side_px: float, fx: float,
+                    margin: float) -> float:
+    """``z_ref`` of :func:`baseline_pose`, metres: the median valid depth on the mask, else the
+    size prior ``fx · diameter / bbox side`` (the box side without the crop margin).
+
+    Args:
+        mask: (H, W) bool; depth_m: (H, W) metres (0 invalid) or None; diam_m: object diameter;
+        side_px: crop side (pixels, margin included); fx: focal length, pixels; margin: the crop's
+        relative margin (``model.crop_margin``).
+    """
+    if depth_m is not None:
+        d = depth_m[mask]
+        d = d[d > 0]
+        if len(d):
+            return float(np.median(d))
+    return float(fx * diam_m / max(side_px / (1 + 2 * margin), 1.0))   # max(·, 1 px): no division by ~0
+
+
+class GlobalContext(nn.Module):
+    """A PointNet-style object descriptor broadcast to every vertex (ours; ``model.global_feature``).
+
+    forward(h (N, V, C), valid (N, V) bool) → (N, C_out): a per-vertex MLP, then the max over the
+    valid vertices (all when an object has none). The GCN's mean aggregation is local (a few
+    hops), so without it a vertex sees little of the object's overall shape and orientation.
+    """
+
+    def __init__(self, c_in: int, hidden: int, c_out: int):
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(c_in, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, c_out))
+
+    def forward(self, h: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        y = self.net(h)
+        ok = valid & valid.any(dim=1, keepdim=True) | ~valid.any(dim=1, keepdim=True)
+        return y.masked_fill(~ok[..., None], float("-inf")).amax(dim=1)
+
+

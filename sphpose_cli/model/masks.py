@@ -1,0 +1,78 @@
+"""Object masks from the segmentation (inference): per class its largest connected component,
+optionally trimmed to the pixels whose depth agrees with the object."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from scipy import ndimage
+
+
+def depth_consistent_mask(mask: np.ndarray, depth_m: np.ndarray, band_m: float, min_px: int) -> np.ndarray:
+    """Drop predicted-mask pixels whose depth is off the object: farther than ``band_m`` from
+    the mask's median valid depth (a mask bleeding onto the table or a neighbour).
+
+    Args:
+        mask: (H, W) bool; depth_m: (H, W) metres, 0 = invalid (kept: no evidence against it);
+        band_m: metres (the network passes a multiple of the object's diameter); min_px: if
+            fewer pixels would survive, the mask is returned unchanged.
+    Returns:
+        (H, W) bool, a subset of ``mask``.
+    """
+    d = depth_m[mask]
+    valid = d > 0
+    if valid.sum() < min_px:
+        return mask
+    med = np.median(d[valid])
+    keep = mask & ((depth_m <= 0) | (np.abs(depth_m - med) <= band_m))
+    return keep if keep.sum() >= min_px else mask
+
+
+def masks_from_logits(logits: torch.Tensor, min_px: int) -> list[list[tuple[int, np.ndarray, float]]]:
+    """Object masks from segmentation logits: per class its largest connected component.
+
+    Args:
+        logits: (B, N+1, H, W). min_px: components smaller than this are dropped.
+    Returns:
+        per image a list of ``(cls, mask (H, W) bool, score)``, score = mean class probability
+        over the mask.
+    """
+    prob = logits.softmax(dim=1)
+    label = prob.argmax(dim=1).cpu().numpy()
+    prob_np = prob.cpu().numpy()
+    out = []
+    for b in range(label.shape[0]):
+        dets = []
+        for c in np.unique(label[b]):
+            if c == 0:
+                continue
+            comp, n = ndimage.label(label[b] == c)
+            if n == 0:
+                continue
+            sizes = np.bincount(comp.ravel())[1:]
+            k = int(np.argmax(sizes)) + 1
+            if sizes[k - 1] < min_px:
+                continue
+            m = comp == k
+            dets.append((int(c), m, float(prob_np[b, c][m].mean())))
+        out.append(dets)
+    return out
+
+
+def predicted_masks(logits: torch.Tensor, min_px: int, depth_m: np.ndarray | None = None,
+                    band_m: dict[int, float] | None = None) -> list[list[tuple[int, np.ndarray, float]]]:
+    """The detections of a batch: :func:`masks_from_logits`, then (with ``depth_m`` and
+    ``band_m``) :func:`depth_consistent_mask` per mask; masks left empty are dropped.
+
+    Args:
+        logits: (B, N+1, H, W). min_px: smallest mask, pixels. depth_m: (B, H, W) metres or None.
+        band_m: class index → depth band, metres, or None (no depth trimming).
+    Returns:
+        per image a list of ``(cls, mask (H, W) bool, score)``.
+    """
+    per_img = masks_from_logits(logits, min_px)
+    if depth_m is None or band_m is None:
+        return per_img
+    per_img = [[(c, depth_consistent_mask(mk, depth_m[b], band_m[c], min_px), s) for c, mk, s in lst]
+               for b, lst in enumerate(per_img)]
+    return [[(c, mk, s) for c, mk, s in lst if mk.any()] for lst in per_img]

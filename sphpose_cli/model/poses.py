@@ -1,0 +1,79 @@
+"""Step 5 of the object stage (inference): from the heads of N objects to ``R_m2c, t_m2c``.
+
+Per object: keypoint voting (MeanShift) → Kabsch with depth, EPnP + RANSAC without → [ICP], or
+the direct pose of the parameter / baseline heads, and the ``model.refine=false`` variant. The
+stage's outputs ``out`` are :meth:`PoseNet._objects`'s (leading N); numpy, float64, metres.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from sphpose_cli.errors import SphposeError
+from sphpose_cli.geometry.camera import depth_to_points
+from sphpose_cli.model.graph import fit_pose, fit_pose_rgb, icp, params_to_pose, points_in_mask, vote_keypoints
+
+
+def _np(x: torch.Tensor) -> np.ndarray:
+    return x.detach().cpu().double().numpy()
+
+
+def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.ndarray | None,
+               kp_model: np.ndarray, diam_m: float, model_pts: np.ndarray, cfg) -> tuple[np.ndarray, np.ndarray]:
+    """(R_m2c (3, 3), t_m2c (3,) metres) of object ``i`` of ``out``.
+
+    Args:
+        out: the object stage's dict (N objects). mask: (H, W) bool, the object's mask.
+        K: (3, 3) its image's intrinsics. depth_m: (H, W) metres of its image, None without depth.
+        kp_model: (K+1, 3) metres model frame (row K: the centre). diam_m: diameter, metres.
+        model_pts: (M, 3) metres model frame (ICP). cfg: the :class:`~sphpose_cli.config.Config`.
+
+    ``model.refine=false``: the coarse rotation with the baseline head's translation when the
+    network has one (trained with refine off); a network trained with refinement and
+    inferred with ``--set model.refine=false`` has no baseline head, so the coarse rotation
+    keeps the refined pose's object centre (only the rotation differs from the refined row).
+    """
+    if not cfg.model.refine:
+        R_c = _np(out["R_coarse"][i])
+        if "base_t" in out:
+            return R_c, _np(out["base_t"][i])
+        R, t = refined_pose(out, i, mask, K, depth_m, kp_model, diam_m, model_pts, cfg, icp_ok=False)
+        c = kp_model[-1]                                                # the model's centre keypoint
+        return R_c, R @ c + t - R_c @ c
+    return refined_pose(out, i, mask, K, depth_m, kp_model, diam_m, model_pts, cfg)
+
+
+def refined_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.ndarray | None,
+                 kp_model: np.ndarray, diam_m: float, model_pts: np.ndarray, cfg,
+                 icp_ok: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """The refined pose of object ``i`` (arguments as :func:`final_pose`; ``icp_ok=False``
+    skips ICP)."""
+    m, g = cfg.model, cfg.graph
+    if "heads" not in out:                       # cnn × parameter: the baseline is the pose
+        return _np(out["base_R"][i]), _np(out["base_t"][i])
+    h = {k: (None if v is None else v[i]) for k, v in out["heads"].items()}
+    if m.target == "parameter":
+        R, t = params_to_pose(h["params"], h["centre"])
+        return _np(R), _np(t)
+    verts = (h["init"] + h["offsets"] * diam_m).cpu().double().numpy()
+    kp_off = h["kp_offsets"].cpu().double().numpy() * diam_m
+    voters = points_in_mask(h["uv"].cpu().double().numpy(), mask)
+    kp_cam = vote_keypoints(verts, kp_off, g, voters, np.random.default_rng(g.eval_seed))
+    try:
+        if depth_m is not None:
+            R, t = fit_pose(kp_model, kp_cam, inlier_m=g.fit_inlier_m)
+            if m.t_from_centre:      # the centre vote is the best-localised keypoint
+                t = kp_cam[-1] - R @ kp_model[-1]
+        else:
+            R, t = fit_pose_rgb(kp_model, kp_cam, K, g.pnp_reproj_px, g.fit_inlier_m, g.pnp_max_depth_ratio)
+    except SphposeError:                         # PnP found no consensus: keep the coarse R
+        R, t = _np(out["R_coarse"][i]).astype(np.float64), kp_cam[-1]
+    if icp_ok and m.icp and depth_m is not None:
+        obs, _ = depth_to_points(depth_m, K, mask)
+        if len(obs) >= 10:
+            # Observed → model: every depth point finds its nearest model point, so the model's
+            # hidden back side (absent from the depth) pulls nothing; then invert.
+            Ri, ti = icp(obs, model_pts, R.T, -R.T @ t, g.icp_max_corr_m, g.icp_max_iter)
+            R, t = Ri.T, -Ri.T @ ti
+    return np.asarray(R, np.float64), np.asarray(t, np.float64)
