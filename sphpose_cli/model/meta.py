@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from sphpose_cli.errors import SphposeError
+from sphpose_cli.geometry.camera import transform_points
 
 META_VERSION = 1
 
@@ -179,7 +180,7 @@ def visible_surface_points(pts_m: np.ndarray, normals: np.ndarray | None, R_m2c:
         (n, 3) float64 metres, camera frame.
     """
     R = np.asarray(R_m2c, np.float64)
-    x = np.asarray(pts_m, np.float64) @ R.T + np.asarray(t_m2c, np.float64).reshape(1, 3)
+    x = transform_points(np.asarray(pts_m, np.float64), R, t_m2c)
     keep = np.ones(len(x), bool)
     if normals is not None:
         keep &= np.einsum("ij,ij->i", np.asarray(normals, np.float64) @ R.T, -x) > 0

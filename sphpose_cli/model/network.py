@@ -1,18 +1,24 @@
-"""The assembled network (paper Fig. "overall structure"; docs/network.md).
+"""The assembled network (paper Fig. "overall structure"; docs/network.md, docs/architecture.md).
 
-Per image: segmentation CNN → (N+1)-class logits, per-pixel features, multi-scale taps. Per object
-(GT visible masks at training, predicted masks — or GT for oracle runs — at inference):
+This module only assembles: each step below is one batched function of its own module, called
+once for the N objects of a batch (leading N). Per image: segmentation CNN → (N+1)-class
+logits, per-pixel features, multi-scale taps. Per object (GT visible masks at training,
+predicted masks — ``model/masks.py``, or GT for oracle runs — at inference):
 
-1. crop the per-pixel features ⊕ the mask to ``crop_size²`` around the mask;
-2. rotation head (``sphpose_cli.model.sphere``: spherical correlation on the G³ grid, or MLP) →
-   coarse allocentric rotation, turned to ``R_m2c`` by the crop centre's viewing ray;
-   the baseline head (direct 6D + translation regression) where the variant needs it;
-3. Poisson-disc sampling in the mask → static grid graph placed on it, lifted by depth or onto
-   the mean-depth plane, filled by bipartite/closest matching (``sphpose_cli.model.graph``);
+1. crop the per-pixel features ⊕ the mask to ``crop_size²`` around the mask (``model/crops.py``);
+2. rotation head (``model/sphere``: spherical correlation on the G³ grid, or MLP) → coarse
+   allocentric rotation, turned to ``R_m2c`` by the crop centre's viewing ray
+   (``geometry/torch_rotations.py``); the baseline head (``model/heads.py``) where needed;
+3. Poisson-disc or stratified sampling in the mask → static grid graph placed on it, lifted by
+   depth or onto the mean-depth plane, filled by bipartite/closest matching
+   (``model/graph/graph_input.py``);
 4. vertex features = CNN taps at the assigned samples ⊕ spherical features at the same 2D
-   points ⊕ the coarse rotation (6D, detached) ⊕ vertex coordinates → GCN with two unpoolings
-   (or the per-point ``cnn`` head) → deformation and keypoint offsets, in object diameters;
-5. voting (MeanShift) → Kabsch with depth, EPnP+RANSAC without → [ICP] → ``R_m2c, t_m2c``.
+   points ⊕ the coarse rotation (6D, detached) ⊕ [global descriptor] ⊕ vertex coordinates →
+   GCN with two unpoolings (``model/graph/gcn.py``, or the per-point ``cnn`` head,
+   ``graph/point_head.py``) → deformation and keypoint offsets, in object diameters; losses
+   ``model/graph/losses.py``;
+5. voting (MeanShift) → Kabsch with depth, EPnP+RANSAC without → [ICP] → ``R_m2c, t_m2c``
+   (``model/poses.py``).
 
 Variants (``cfg.model``): ``refine=false`` → coarse rotation + baseline translation;
 ``use_sphere=false`` → the baseline's rotation is the coarse one; ``target=parameter`` →
