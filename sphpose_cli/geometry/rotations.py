@@ -45,13 +45,8 @@ def R_to_quat_wxyz(R: np.ndarray) -> np.ndarray:
     return q.reshape(R.shape[:-2] + (4,))
 
 
-def rotation_error(R: np.ndarray, tol: float = 1e-3) -> float:
-    """Largest deviation of ``R`` from a proper rotation: max(|R Rᵀ − I|, |det R − 1|).
-
-    Args:
-        R: (3, 3).
-        tol: unused, kept so callers can pass their tolerance alongside.
-    """
+def rotation_error(R: np.ndarray) -> float:
+    """Largest deviation of ``R`` (3, 3) from a proper rotation: max(|R Rᵀ − I|, |det R − 1|)."""
     R = np.asarray(R, dtype=np.float64)
     ortho = np.abs(R @ R.T - np.eye(3)).max()
     return float(max(ortho, abs(np.linalg.det(R) - 1.0)))
