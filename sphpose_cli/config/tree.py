@@ -47,7 +47,7 @@ class ModelConfig(Section):
     max_train_instances: at most this many instances per batch enter the per-object losses
         (a seeded random subset; 0 = all).
     sampler: ``poisson`` (scipy Poisson-disc, the paper's) | ``stratified`` (vectorised
-        jittered-grid stand-in, ~100× faster; ``model/batched_graph.py``).
+        jittered-grid stand-in, ~100× faster; ``model/graph/sampling.py``).
     """
 
     SECTION = "model"
