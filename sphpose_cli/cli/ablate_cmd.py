@@ -26,12 +26,12 @@ def ablate_cmd(
     epochs: Optional[int] = typer.Option(None, "--epochs", min=1, help="Training epochs per run; "
                                          "default: the profile's epochs × the ablation scale."),
     max_steps: Optional[int] = typer.Option(None, "--max-steps", min=0, help="Step budget per "
-                                            "training; default: the profile's budget (ablation.suites.ABLATION_MAX_STEPS; "
+                                            "training; default: the profile's budget (experiments.ablation.suites.ABLATION_MAX_STEPS; "
                                             "the table footer names it), 0: whole epochs."),
     device: Optional[str] = typer.Option(None, "--device", help="Passed to sphpose train."),
 ) -> None:
     """Reproduce the paper's ablation tables into OUT/<table>.csv and .md (cached runs)."""
-    from sphpose_cli.ablation.ablate import AblateOptions, run_ablations
+    from sphpose_cli.experiments.ablation.ablate import AblateOptions, run_ablations
 
     opts = AblateOptions(suites=[suite], profile=profile, data=data, jobs=jobs, force=force,
                          seed=seed, out=out, runs_root=runs, epochs=epochs, device=device,

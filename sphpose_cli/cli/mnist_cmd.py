@@ -29,14 +29,10 @@ def mnist_cmd(
     projected onto the sphere; write the NR/NR, R/R, NR/R accuracies beside the paper's."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from sphpose_cli.engine.mnist import MnistConfig, run_mnist
-    from sphpose_cli.errors import SphposeError
+    from sphpose_cli.experiments.mnist.config import mnist_config
+    from sphpose_cli.experiments.mnist.run import run_mnist
 
-    if profile not in ("mini", "small", "paper"):
-        raise SphposeError(f"--profile must be mini, small or paper, got {profile!r}")
-    over = dict(seed=seed, lmax=lmax, sphere_epochs=epochs, flat_epochs=epochs, n_train=limit,
-                n_test=None if limit is None else max(2, limit // 2))
-    cfg = MnistConfig.for_profile(profile, **over)
+    cfg = mnist_config(profile, seed=seed, epochs=epochs, limit=limit, lmax=lmax)
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TimeElapsedColumn(), console=console, transient=True) as bar:
         task = bar.add_task("mnist", total=1)

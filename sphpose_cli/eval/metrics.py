@@ -162,8 +162,13 @@ def nan_to_inf(d: np.ndarray) -> np.ndarray:
     return d
 
 
-def vocap_auc(d: np.ndarray, max_dist: float = 0.1) -> float:
-    """Area under the accuracy-threshold curve, the YCB toolbox's ``VOCap``, literally. In [0, 1].
+#: the YCB-Video AUC limit, metres (fixed, not a diameter fraction).
+AUC_MAX_M = 0.1
+
+
+def vocap_auc_fraction(d: np.ndarray, max_dist: float = AUC_MAX_M) -> float:
+    """Area under the accuracy-threshold curve, the YCB toolbox's ``VOCap``, literally. A fraction
+    in [0, 1] (tables print ×100).
 
     Port of ``plot_accuracy_keyframe.m`` + ``VOCap.m``: ``D(D > max) = inf; d = sort(D);
     n = numel(d); acc = (1:n)/n``; keep finite ``rec = d``; ``mrec = [0; rec; max]``,

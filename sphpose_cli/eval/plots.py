@@ -13,14 +13,14 @@ from typing import Sequence
 
 import numpy as np
 
-from sphpose_cli.eval.metrics import accuracy_curve, vocap_auc
+from sphpose_cli.eval.metrics import AUC_MAX_M, accuracy_curve, vocap_auc_fraction
 from sphpose_cli.eval.scoring import ErrorRow
-from sphpose_cli.eval.tables import AUC_MAX_M, ObjectSpec
+from sphpose_cli.eval.tables import ObjectSpec
 
 
 def _panel(ax, d: np.ndarray, label: str, title: str, xlabel: str, color: str = "tab:red") -> None:
     x, y = accuracy_curve(d, AUC_MAX_M)
-    auc = 100.0 * vocap_auc(d, AUC_MAX_M)
+    auc = 100.0 * vocap_auc_fraction(d, AUC_MAX_M)
     xs = np.concatenate([[0.0], x, [AUC_MAX_M]])
     ys = np.concatenate([[0.0], y, [y[-1] if len(y) else 0.0]])
     ax.plot(xs, ys, color=color, linewidth=2.5, label=f"{label} AUC: {auc:.2f}")

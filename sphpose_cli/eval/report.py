@@ -104,15 +104,17 @@ def markdown(table: str, rows: list[dict], objects: Sequence[ObjectSpec], label:
             "MEAN averages the per-object values.", ""]
     for head, col, metric in BLOCKS[table]:
         header, body = _grid(table, rows, objects, col, metric, label)
-        out += [f"## {head}", "", _md_table(header, body), ""]
+        out += [f"## {head}", "", md_table(header, body), ""]
     header = ["object"] + [h for h, _ in DETAIL[table]]
     body = [[r["object"] + ("*" if r["symmetric"] is True else "")] +
             [_num(r[c], 2) for _, c in DETAIL[table]] for r in rows]
-    out += [f"## All metrics of {label}", "", _md_table(header, body), ""]
+    out += [f"## All metrics of {label}", "", md_table(header, body), ""]
     return "\n".join(out)
 
 
-def _md_table(header: list[str], body: list[list[str]]) -> str:
+def md_table(header: list[str], body: list[list[str]]) -> str:
+    """A Markdown table: ``header`` cells, then one row per ``body`` entry; columns after the
+    first right-aligned (they hold numbers). The one Markdown-table writer of the package."""
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] + ["---:"] * (len(header) - 1)) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in body]
     return "\n".join(lines)

@@ -20,12 +20,11 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from sphpose_cli.data.bop import BopDataset
-from sphpose_cli.eval.metrics import acc_below, vocap_auc
+from sphpose_cli.eval.metrics import AUC_MAX_M, acc_below, vocap_auc_fraction
 from sphpose_cli.eval.scoring import ErrorRow
 
 YCB_COLUMNS = ("object", "obj_id", "symmetric", "instances", "auc_adds", "auc_add", "auc_add_or_s", "acc_adds_2cm")
 LINEMOD_COLUMNS = ("object", "obj_id", "symmetric", "instances", "acc_add_01d", "acc_adds_01d", "acc_add_or_s_01d")
-AUC_MAX_M = 0.1
 ADDS_2CM_M = 0.02
 LINEMOD_FRACTION = 0.1
 
@@ -45,7 +44,8 @@ def object_specs(ds: BopDataset) -> list[ObjectSpec]:
     return [ObjectSpec(o.obj_id, o.name, o.symmetric, o.diameter_m) for o in ds.objects.values()]
 
 
-def _arrays(rows: Sequence[ErrorRow]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def error_arrays(rows: Sequence[ErrorRow]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """obj_id (N,) int64, add_m (N,) and adds_m (N,) float64 metres (inf = miss) of ``rows``."""
     obj = np.array([r.obj_id for r in rows], dtype=np.int64)
     add = np.array([r.add_m for r in rows], dtype=np.float64)
     adds = np.array([r.adds_m for r in rows], dtype=np.float64)
@@ -58,28 +58,28 @@ def _pct(x: float) -> float:
 
 def ycb_table(rows: Sequence[ErrorRow], objects: Sequence[ObjectSpec]) -> list[dict]:
     """Rows of ``table_ycb.csv`` (values in percent; NaN for an object with no instance)."""
-    obj, add, adds = _arrays(rows)
+    obj, add, adds = error_arrays(rows)
     sym = {o.obj_id for o in objects if o.symmetric}
     add_or_s = np.where(np.isin(obj, list(sym)), adds, add)
     out = []
     for o in objects:
         m = obj == o.obj_id
         n = int(m.sum())
-        vals = ([_pct(vocap_auc(adds[m], AUC_MAX_M)), _pct(vocap_auc(add[m], AUC_MAX_M)),
-                 _pct(vocap_auc(add_or_s[m], AUC_MAX_M)), _pct(acc_below(adds[m], ADDS_2CM_M))]
+        vals = ([_pct(vocap_auc_fraction(adds[m], AUC_MAX_M)), _pct(vocap_auc_fraction(add[m], AUC_MAX_M)),
+                 _pct(vocap_auc_fraction(add_or_s[m], AUC_MAX_M)), _pct(acc_below(adds[m], ADDS_2CM_M))]
                 if n else [math.nan] * 4)
         out.append(dict(zip(YCB_COLUMNS, [o.name, o.obj_id, o.symmetric, n, *vals])))
     keep = np.isin(obj, [o.obj_id for o in objects])
     out.append(dict(zip(YCB_COLUMNS, ["ALL", "", "", int(keep.sum()),
-                                      _pct(vocap_auc(adds[keep])), _pct(vocap_auc(add[keep])),
-                                      _pct(vocap_auc(add_or_s[keep])), _pct(acc_below(adds[keep], ADDS_2CM_M))])))
+                                      _pct(vocap_auc_fraction(adds[keep])), _pct(vocap_auc_fraction(add[keep])),
+                                      _pct(vocap_auc_fraction(add_or_s[keep])), _pct(acc_below(adds[keep], ADDS_2CM_M))])))
     out.append(_mean_row(out[:-1], YCB_COLUMNS, int(keep.sum())))
     return out
 
 
 def linemod_table(rows: Sequence[ErrorRow], objects: Sequence[ObjectSpec]) -> list[dict]:
     """Rows of ``table_linemod.csv`` (percent; pass iff distance < 0.1·diameter, strict)."""
-    obj, add, adds = _arrays(rows)
+    obj, add, adds = error_arrays(rows)
     diam = {o.obj_id: o.diameter_m for o in objects}
     sym = {o.obj_id for o in objects if o.symmetric}
     keep = np.isin(obj, list(diam))

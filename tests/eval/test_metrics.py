@@ -80,27 +80,27 @@ def test_vocap_closed_form(rng):
         if n > 3:
             d[1] = d[2]  # a tie
             d[0] = 0.1   # exactly the threshold
-        assert M.vocap_auc(d) == pytest.approx(_closed_form(d, n), abs=1e-12)
+        assert M.vocap_auc_fraction(d) == pytest.approx(_closed_form(d, n), abs=1e-12)
 
 
 def test_vocap_hand_values():
-    assert M.vocap_auc([0.02, 0.05, np.inf, 0.2]) == pytest.approx(0.5 - 2.5 * 0.02)   # 0.45
-    assert M.vocap_auc([0.0, 0.0]) == pytest.approx(1.0)
-    assert M.vocap_auc([]) == 0.0
+    assert M.vocap_auc_fraction([0.02, 0.05, np.inf, 0.2]) == pytest.approx(0.5 - 2.5 * 0.02)   # 0.45
+    assert M.vocap_auc_fraction([0.0, 0.0]) == pytest.approx(1.0)
+    assert M.vocap_auc_fraction([]) == 0.0
 
 
 def test_single_missing_instance_counts():
-    assert M.vocap_auc([np.inf]) == 0.0
-    assert M.vocap_auc([0.0, np.inf]) == pytest.approx(0.5)
+    assert M.vocap_auc_fraction([np.inf]) == 0.0
+    assert M.vocap_auc_fraction([0.0, np.inf]) == pytest.approx(0.5)
     assert M.acc_below([0.0, np.inf], 0.02) == pytest.approx(0.5)
 
 
 def test_threshold_edges():
     # AUC: exactly 0.1 m is inside (the toolbox sets only D > 0.1 to inf) ...
-    assert M.vocap_auc([0.1]) == pytest.approx(1.0)
-    assert M.vocap_auc([0.0, 0.1]) == pytest.approx(1.0)
+    assert M.vocap_auc_fraction([0.1]) == pytest.approx(1.0)
+    assert M.vocap_auc_fraction([0.0, 0.1]) == pytest.approx(1.0)
     # ... the next float above is out
-    assert M.vocap_auc([np.nextafter(0.1, 1.0)]) == 0.0
+    assert M.vocap_auc_fraction([np.nextafter(0.1, 1.0)]) == 0.0
     # LINEMOD 0.1d: strict
     d = 0.1 * 0.17
     assert M.acc_below([d], d) == 0.0
@@ -110,9 +110,9 @@ def test_threshold_edges():
 
 
 def test_nan_is_a_failure_not_nan():
-    assert M.vocap_auc([np.nan, 0.0]) == pytest.approx(0.5)
+    assert M.vocap_auc_fraction([np.nan, 0.0]) == pytest.approx(0.5)
     assert M.acc_below([np.nan, 0.0], 0.1) == pytest.approx(0.5)
-    assert not math.isnan(M.vocap_auc([np.nan]))
+    assert not math.isnan(M.vocap_auc_fraction([np.nan]))
 
 
 def test_accuracy_curve_counts_failures():

@@ -201,13 +201,6 @@ SUITES: dict[str, Suite] = {
         eval_tables=("ycb", "linemod")),
 }
 
-#: the rotated-MNIST table (issue #5): accuracies in [0, 1], columns of ``table_mnist.csv``.
-MNIST_COLUMNS: tuple[str, ...] = ("nr_nr", "r_r", "nr_r")
-PAPER_MNIST: dict[str, dict[str, float]] = {
-    "flat": {"nr_nr": 0.98, "r_r": 0.17, "nr_r": 0.10},
-    "spherical": {"nr_nr": 0.97, "r_r": 0.93, "nr_r": 0.90},
-}
-
 #: every suite name ``sphpose ablate --suite`` takes, in run order ("all" runs them all).
 SUITE_NAMES: tuple[str, ...] = (*SUITES, "mnist")
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from sphpose_cli.ablation.suites import SUITES
-from sphpose_cli.ablation.tables import Row
+from sphpose_cli.experiments.ablation.suites import SUITES
+from sphpose_cli.experiments.ablation.tables import Row
 from sphpose_cli.utils.atomic import atomic_path
 
 

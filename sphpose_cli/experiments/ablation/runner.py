@@ -1,4 +1,4 @@
-"""Execute an ablation :class:`~sphpose_cli.ablation.plan.Plan`: cached, resumable, parallel.
+"""Execute an ablation :class:`~sphpose_cli.experiments.ablation.plan.Plan`: cached, resumable, parallel.
 
 Layout of one run (``runs/ablations/<key>/``)::
 
@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from sphpose_cli.ablation.plan import EvalSpec, Plan, RunSpec
+from sphpose_cli.experiments.ablation.plan import EvalSpec, Plan, RunSpec
 from sphpose_cli.utils.atomic import write_json
 
 TRAIN_MARKER = "ablation_train.json"

@@ -40,7 +40,8 @@ def test_mnist_cli_missing_folder_exit_2(tmp_path):
 
 
 def test_run_mnist_is_deterministic_for_a_seed(tmp_path):
-    from sphpose_cli.engine.mnist import MnistConfig, run_mnist
+    from sphpose_cli.experiments.mnist.config import MnistConfig
+    from sphpose_cli.experiments.mnist.run import run_mnist
 
     cfg = MnistConfig.for_profile("mini", sphere_epochs=1, flat_epochs=1, n_train=30, n_test=20, lmax=2, seed=3)
     a = run_mnist(tmp_path / "a", cfg)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from sphpose_cli.ablation import plan as P
-from sphpose_cli.ablation.suites import SUITES
+from sphpose_cli.experiments.ablation import plan as P
+from sphpose_cli.experiments.ablation.suites import SUITES
 
 POSE = list(SUITES)
 
@@ -64,8 +64,8 @@ def test_default_epochs_come_from_the_profile(kit):
 
 
 def test_step_budget_of_the_profile_reaches_the_key_and_the_train_command(kit):
-    from sphpose_cli.ablation.runner import train_argv
-    from sphpose_cli.ablation.suites import ABLATION_MAX_STEPS
+    from sphpose_cli.experiments.ablation.runner import train_argv
+    from sphpose_cli.experiments.ablation.suites import ABLATION_MAX_STEPS
 
     be = kit.FakeBackend(epochs=30)
     small = P.build_plan(["matching"], "small", Path("d"), 0, be, True, fingerprint="fp")
@@ -102,7 +102,7 @@ def test_real_config_dedupes_the_same_way():
     pytest.importorskip("sphpose_cli.config")
     plan = P.build_plan(POSE, "mini", Path("d"), 0, P.SphposeConfigBackend(), True, fingerprint="fp")
     assert len(plan.runs) == 12
-    from sphpose_cli.ablation.suites import ablation_epochs
+    from sphpose_cli.experiments.ablation.suites import ablation_epochs
     from sphpose_cli.config import load_config
 
     assert plan.epochs == ablation_epochs("mini", load_config("mini").train.epochs)

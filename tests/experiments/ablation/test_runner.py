@@ -7,9 +7,9 @@ import threading
 
 import pytest
 
-from sphpose_cli.ablation import suites as S
-from sphpose_cli.ablation.ablate import AblateOptions, run_ablations
-from sphpose_cli.ablation.runner import job_env, run_parallel
+from sphpose_cli.experiments.ablation import suites as S
+from sphpose_cli.experiments.ablation.ablate import AblateOptions, run_ablations
+from sphpose_cli.experiments.ablation.runner import job_env, run_parallel
 from sphpose_cli.errors import SphposeError
 
 
@@ -161,7 +161,7 @@ def test_job_env_splits_threads():
 
 def test_real_subprocess_with_the_stub_script(kit, fake_env, tmp_path):
     """The default subprocess runner and --help probe, with the fake as a real script."""
-    from sphpose_cli.ablation.ablate import subprocess_help
+    from sphpose_cli.experiments.ablation.ablate import subprocess_help
 
     opts = AblateOptions(suites=["matching", "mnist"], profile="mini", jobs=2)
     rep = run_ablations(opts, sphpose=kit.script, backend=kit.FakeBackend(), log=lambda s: None)
@@ -187,7 +187,7 @@ def test_interrupt_starts_nothing_new():
 def test_subprocess_runner_logs_exit_wall_and_cpu(tmp_path):
     import sys
 
-    from sphpose_cli.ablation.runner import subprocess_runner
+    from sphpose_cli.experiments.ablation.runner import subprocess_runner
 
     log = tmp_path / "logs" / "x.log"
     rc = subprocess_runner([sys.executable, "-c", "import sys; print('hi'); sys.exit(3)"], log, {})
@@ -200,7 +200,7 @@ def test_interrupt_running_forwards_sigint(tmp_path):
     import sys
     import time
 
-    from sphpose_cli.ablation import runner as R
+    from sphpose_cli.experiments.ablation import runner as R
 
     script = ("import signal, sys, time\n"
               "def h(*a):\n    print('saved', flush=True); sys.exit(130)\n"

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
-from sphpose_cli.ablation.suites import SUITES, ablation_epochs, ablation_max_steps, variant_overrides
+from sphpose_cli.experiments.ablation.suites import SUITES, ablation_epochs, ablation_max_steps, variant_overrides
 from sphpose_cli.errors import SphposeError
 
 

@@ -9,8 +9,8 @@
 - :mod:`.ablate` — :func:`run_ablations`, the one entry point the CLI calls.
 """
 
-from sphpose_cli.ablation.ablate import AblateOptions, AblateReport, run_ablations
-from sphpose_cli.ablation.suites import SUITE_NAMES, SUITES, VARIANTS, variant_overrides
+from sphpose_cli.experiments.ablation.ablate import AblateOptions, AblateReport, run_ablations
+from sphpose_cli.experiments.ablation.suites import SUITE_NAMES, SUITES, VARIANTS, variant_overrides
 
 __all__ = ["AblateOptions", "AblateReport", "run_ablations", "SUITE_NAMES", "SUITES", "VARIANTS",
            "variant_overrides"]

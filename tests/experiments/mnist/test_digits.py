@@ -11,7 +11,7 @@ import torch
 from e3nn import o3
 
 from sphpose_cli.errors import InputError
-from sphpose_cli.model.sphere import digits
+from sphpose_cli.experiments.mnist import digits
 from sphpose_cli.model.sphere.layers import rotate_s2
 
 

@@ -6,10 +6,10 @@ from pathlib import Path
 
 from typer.testing import CliRunner
 
-from sphpose_cli.ablation.suites import VARIANTS, variant_overrides
+from sphpose_cli.experiments.ablation.suites import VARIANTS, variant_overrides
 from sphpose_cli.cli.main import app
 
-DOCS = Path(__file__).resolve().parents[2] / "docs" / "ablations.md"
+DOCS = Path(__file__).resolve().parents[3] / "docs" / "ablations.md"
 
 
 def test_unknown_suite_is_one_line_exit_2(tmp_path, monkeypatch):

@@ -15,7 +15,9 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from sphpose_cli.ablation.suites import MNIST_COLUMNS, PAPER_MNIST, Suite
+from sphpose_cli.eval.report import md_table
+from sphpose_cli.experiments.ablation.suites import Suite
+from sphpose_cli.experiments.mnist.paper import MNIST_COLUMNS, PAPER_MNIST
 from sphpose_cli.utils.atomic import write_text
 
 #: a paper ordering is checked only where the paper's own gap is at least this (points).
@@ -110,12 +112,6 @@ def trend_notes(suite: Suite, rows: list[Row]) -> tuple[list[str], int]:
     return notes, bad
 
 
-def _md_table(header: list[str], body: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(r) + " |" for r in body]
-    return "\n".join(lines)
-
-
 def _footer_md(footer: Footer, rows: list[Row]) -> list[str]:
     out = ["", "## Provenance", "",
            f"- profile `{footer.profile}`, dataset `{footer.data}`"
@@ -153,12 +149,12 @@ def suite_markdown(suite: Suite, rows: list[Row], footer: Footer) -> str:
         cells.append(", ".join(f"{r.n[m.column]}" for m in suite.metrics if m.column in r.n)
                      or "—")
         body.append(cells)
-    lines.append(_md_table(header, body))
+    lines.append(md_table(header, body))
     if suite.paper_note:
         lines += ["", suite.paper_note]
     if suite.paper_extra:
         lines += ["", "The paper's other rows for these variants:", ""]
-        lines.append(_md_table(["paper row", *(f"`{v}`" for v in suite.variants)],
+        lines.append(md_table(["paper row", *(f"`{v}`" for v in suite.variants)],
                                [[k, *(_fmt(vals.get(v)) or "—" for v in suite.variants)]
                                 for k, vals in suite.paper_extra.items()]))
     lines += ["", "## Trend against the paper", ""]
@@ -259,7 +255,7 @@ def write_mnist(out_dir: Path, table_csv: Path, command: str, profile: str, seed
     notes, bad = mnist_trend_notes(ours)
     lines = ["# Ablation `mnist`: rotated MNIST, flat CNN vs spherical learning", "",
              'Paper: Table "MNIST" (classification accuracy, in [0, 1]; NR/R = trained '
-             "non-rotated, tested rotated).", "", _md_table(header, body), "",
+             "non-rotated, tested rotated).", "", md_table(header, body), "",
              "## Trend against the paper", ""]
     if bad:
         lines += [f"**Our numbers contradict the paper's trend on {bad} comparison(s).**", ""]

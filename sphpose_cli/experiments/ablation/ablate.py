@@ -17,13 +17,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from sphpose_cli.ablation.metrics import compute_metric, load_errors
-from sphpose_cli.ablation.plan import ConfigBackend, Plan, SphposeConfigBackend, build_plan
-from sphpose_cli.ablation.runner import (CommandRunner, RunResult, default_sphpose,
+from sphpose_cli.experiments.ablation.metrics import compute_metric, load_errors
+from sphpose_cli.experiments.ablation.plan import ConfigBackend, Plan, SphposeConfigBackend, build_plan
+from sphpose_cli.experiments.ablation.runner import (CommandRunner, RunResult, default_sphpose,
                                          display_command, execute_plan, run_dir_of,
                                          subprocess_runner)
-from sphpose_cli.ablation.suites import SUITES, resolve_suites
-from sphpose_cli.ablation.tables import Footer, Row, write_mnist, write_suite
+from sphpose_cli.experiments.ablation.suites import SUITES, resolve_suites
+from sphpose_cli.experiments.ablation.tables import Footer, Row, write_mnist, write_suite
 from sphpose_cli.errors import SphposeError
 from sphpose_cli.utils.atomic import write_json
 
@@ -168,8 +168,8 @@ def run_ablations(opts: AblateOptions, *, sphpose: list[str] | None = None,
     all failed, which is left as it was; a failure then raises :class:`SphposeError` naming the
     failed rows, after everything else is done.
     """
-    from sphpose_cli.ablation.figure import summary_figure
-    from sphpose_cli.ablation.runner import job_env
+    from sphpose_cli.experiments.ablation.figure import summary_figure
+    from sphpose_cli.experiments.ablation.runner import job_env
 
     t0 = time.monotonic()
     try:

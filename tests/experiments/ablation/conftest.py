@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.util
 import json
@@ -15,14 +16,26 @@ _spec = importlib.util.spec_from_file_location("fake_sphpose", FAKE_PATH)
 fake = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(fake)
 
-#: defaults of the fake config tree: an override equal to one does not change the hash.
-DEFAULTS = {"sphere.grid": "20", "model.refine": "true", "model.matching": "bipartite",
-            "model.use_depth": "true", "model.use_sphere": "true", "model.rotation_head": "sphere",
-            "model.regression": "graph", "model.target": "keypoints"}
+@functools.lru_cache(maxsize=None)
+def config_defaults(profile: str) -> dict[str, str]:
+    """{dotted key: ``--set`` text} of every key the suites switch, read from the real config
+    of ``profile`` (an override equal to one of these does not change the hash)."""
+    from sphpose_cli.config import config_to_dict, load_config
+    from sphpose_cli.experiments.ablation.suites import KEYS, format_value
+
+    tree = config_to_dict(load_config(profile, None, []))
+    out = {}
+    for dotted in KEYS.values():
+        node = tree
+        for part in dotted.split("."):
+            node = node[part]
+        out[dotted] = format_value(node)
+    return out
 
 
 class FakeBackend:
-    """Config hash = SHA of the profile and the non-default overrides (like a resolved config)."""
+    """Config hash = SHA of the profile and the overrides that differ from the real config's
+    defaults (what a resolved config hash does), without resolving a whole config per variant."""
 
     def __init__(self, epochs: int = 10):
         self.epochs = epochs
@@ -30,10 +43,11 @@ class FakeBackend:
 
     def config_hash(self, profile, overrides):
         self.calls += 1
+        defaults = config_defaults(profile)
         kv = dict(o.split("=", 1) for o in overrides)
-        unknown = set(kv) - set(DEFAULTS)
+        unknown = set(kv) - set(defaults)
         assert not unknown, unknown
-        eff = {k: v for k, v in kv.items() if DEFAULTS[k] != v}
+        eff = {k: v for k, v in kv.items() if defaults[k] != v}
         return hashlib.sha256(json.dumps([profile, sorted(eff.items())]).encode()).hexdigest()[:12]
 
     def default_epochs(self, profile):

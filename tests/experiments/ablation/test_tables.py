@@ -6,8 +6,8 @@ import csv
 
 import pytest
 
-from sphpose_cli.ablation.suites import SUITES
-from sphpose_cli.ablation.tables import (Footer, Row, mnist_trend_notes, suite_csv, suite_markdown,
+from sphpose_cli.experiments.ablation.suites import SUITES
+from sphpose_cli.experiments.ablation.tables import (Footer, Row, mnist_trend_notes, suite_csv, suite_markdown,
                                          trend_notes, write_mnist, write_suite)
 
 FOOT = Footer(profile="small", data="datasets/synthetic-small", dataset_name="synthetic-small",
