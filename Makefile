@@ -7,6 +7,8 @@ TORCH  ?= torch==2.13.0
 PROFILE ?= small
 DATA   ?=
 JOBS   ?= 1
+LAUNCHER ?=
+SLURM_ARGS ?=
 export OMP_NUM_THREADS ?= 2
 
 .PHONY: install test test-slow demo bench ablations clean
@@ -46,7 +48,8 @@ bench: install
 	$(PY) scripts/bench.py
 
 ablations: install
-	$(VENV)/bin/sphpose ablate --suite all --profile $(PROFILE) $(if $(DATA),--data $(DATA)) --jobs $(JOBS)
+	$(VENV)/bin/sphpose ablate --suite all --profile $(PROFILE) $(if $(DATA),--data $(DATA)) --jobs $(JOBS) \
+	  $(if $(LAUNCHER),--launcher $(LAUNCHER)) $(SLURM_ARGS)
 
 clean:
 	rm -rf $(VENV) .pytest_cache runs

@@ -49,8 +49,11 @@ def default_sphpose() -> list[str]:
     return [sys.executable, "-m", "sphpose_cli"]
 
 
-def subprocess_runner(argv: list[str], log: Path, env: dict) -> int:
+def subprocess_runner(argv: list[str], log: Path, env: dict, ignore_signals: tuple[int, ...] = ()) -> int:
     """Run ``argv`` with stdout+stderr appended to ``log``; return its exit code.
+
+    ignore_signals: signals the command starts with ignored (a Slurm job's time-limit signal
+    goes to every process of the job; only the job itself must act on it).
 
     The log ends with ``# exit RC, wall W s, cpu C s`` (C: user+system seconds of the process
     and the children it waited for, e.g. DataLoader workers) — the budget in docs/ablations.md
@@ -61,7 +64,8 @@ def subprocess_runner(argv: list[str], log: Path, env: dict) -> int:
         fh.write(f"$ {shlex.join(argv)}\n".encode())
         fh.flush()
         t0 = time.monotonic()
-        proc = subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT, env=env)
+        ignore = (lambda: [signal.signal(s, signal.SIG_IGN) for s in ignore_signals]) if ignore_signals else None
+        proc = subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT, env=env, preexec_fn=ignore)
         with _RUNNING_LOCK:
             _RUNNING.add(proc)
         try:
@@ -78,9 +82,14 @@ def subprocess_runner(argv: list[str], log: Path, env: dict) -> int:
         return rc
 
 
-def interrupt_running() -> int:
+def interrupt_running(wait_s: float = 0.0) -> int:
     """Send SIGINT to every command :func:`subprocess_runner` is waiting on (they save a
-    checkpoint and exit; a rerun resumes them). Returns how many were signalled."""
+    checkpoint and exit; a rerun resumes them). Returns how many were signalled.
+
+    wait_s: then wait up to that many seconds for them to exit, without reaping them (the
+    runner waiting on each still gets its exit code) — for a signal handler that must not
+    return before the checkpoints are on disk.
+    """
     with _RUNNING_LOCK:
         procs = list(_RUNNING)
     for p in procs:
@@ -88,6 +97,15 @@ def interrupt_running() -> int:
             p.send_signal(signal.SIGINT)
         except ProcessLookupError:
             pass
+    deadline = time.monotonic() + wait_s
+    for p in procs:
+        while time.monotonic() < deadline:
+            try:
+                if os.waitid(os.P_PID, p.pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is not None:
+                    break
+            except ChildProcessError:
+                break
+            time.sleep(0.05)
     return len(procs)
 
 
@@ -160,6 +178,18 @@ class RunResult:
     error: str = ""
 
 
+def run_commands(plan: Plan, run: RunSpec, run_dir: Path, sphpose: list[str], device: str | None = None,
+                 train_prefix: list[str] | None = None) -> dict[str, list[str]]:
+    """The command lines of ``run``: ``{"train": [line], <eval slug>: [infer, eval...]}``."""
+    train = train_argv(plan, run, run_dir, train_prefix or sphpose, resume=False, device=device)
+    out = {"train": [display_command(train, sphpose)]}
+    for ev in run.evals.values():
+        cmds = [infer_argv(plan, run_dir, ev, sphpose)] + [eval_argv(plan, run_dir, ev, t, sphpose)
+                                                            for t in ev.tables]
+        out[ev.slug] = [display_command(c, sphpose) for c in cmds]
+    return out
+
+
 def run_dir_of(runs_root: Path, key: str) -> Path:
     return Path(runs_root) / key
 
@@ -167,6 +197,11 @@ def run_dir_of(runs_root: Path, key: str) -> Path:
 def is_trained(run_dir: Path) -> bool:
     """Whether the run's training finished (our marker exists)."""
     return (run_dir / TRAIN_MARKER).is_file()
+
+
+def is_done(run_dir: Path, run: RunSpec) -> bool:
+    """Whether ``run`` is complete in the cache: trained and every evaluation finished."""
+    return is_trained(run_dir) and all(is_evaluated(run_dir, ev) for ev in run.evals.values())
 
 
 def is_evaluated(run_dir: Path, ev: EvalSpec) -> bool:
@@ -180,21 +215,25 @@ def is_evaluated(run_dir: Path, ev: EvalSpec) -> bool:
 
 def execute_run(plan: Plan, run: RunSpec, runs_root: Path, *, sphpose: list[str],
                 runner: CommandRunner, env: dict, force: bool = False,
-                device: str | None = None) -> RunResult:
-    """Train (or reuse, or resume) one run, then run each of its missing evaluations."""
+                device: str | None = None, train_prefix: list[str] | None = None) -> RunResult:
+    """Train (or reuse, or resume) one run, then run each of its missing evaluations.
+
+    train_prefix: the ``sphpose`` of the training only (e.g. ``torchrun ... -m sphpose_cli``
+    for a variant on several GPUs); default ``sphpose``.
+    """
+    train_sphpose = train_prefix or sphpose
     t0 = time.monotonic()
     res = RunResult(run.key)
     rdir = run_dir_of(runs_root, run.key)
     if force and rdir.exists():
         shutil.rmtree(rdir)
     logs = rdir / "logs"
-    train_cmd = train_argv(plan, run, rdir, sphpose, resume=False, device=device)
-    res.commands["train"] = [display_command(train_cmd, sphpose)]
+    res.commands = run_commands(plan, run, rdir, sphpose, device, train_prefix)
     if not is_trained(rdir):
         res.resumed = (rdir / "checkpoints" / "latest.pt").is_file()
         if (rdir / "eval").exists():
             shutil.rmtree(rdir / "eval")  # evaluations of an unfinished training are stale
-        argv = train_argv(plan, run, rdir, sphpose, resume=res.resumed, device=device)
+        argv = train_argv(plan, run, rdir, train_sphpose, resume=res.resumed, device=device)
         rdir.mkdir(parents=True, exist_ok=True)
         ts = time.monotonic()
         rc = runner(argv, logs / "train.log", env)
@@ -208,12 +247,11 @@ def execute_run(plan: Plan, run: RunSpec, runs_root: Path, *, sphpose: list[str]
             "overrides": list(run.train_overrides), "seed": plan.seed, "epochs": plan.epochs,
             "max_steps": plan.max_steps, "data": str(plan.data), "data_fingerprint": plan.data_fingerprint,
             "variants": [f"{s}/{v}" for s, v in run.variants],
-            "command": display_command(train_cmd, sphpose), "resumed": res.resumed,
+            "command": res.commands["train"][0], "resumed": res.resumed,
             "seconds": round(time.monotonic() - ts, 1), "finished": time.strftime("%Y-%m-%d %H:%M:%S")})
     for ev in run.evals.values():
         cmds = [infer_argv(plan, rdir, ev, sphpose)] + [eval_argv(plan, rdir, ev, t, sphpose)
                                                          for t in ev.tables]
-        res.commands[ev.slug] = [display_command(c, sphpose) for c in cmds]
         if is_evaluated(rdir, ev):
             continue
         ts = time.monotonic()

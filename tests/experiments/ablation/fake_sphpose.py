@@ -7,6 +7,9 @@ Behaviour is steered by environment variables:
 - ``FAKE_INFER_SET=1``: ``infer --help`` lists ``--set``.
 - ``FAKE_FAIL``: a substring; a ``train`` whose argv contains it exits 1.
 - ``FAKE_KILL_ONCE=1``: a fresh ``train`` writes ``checkpoints/latest.pt`` and exits 130.
+- ``FAKE_HANG``: a substring; a fresh ``train`` whose argv contains it writes
+  ``checkpoints/latest.pt`` and ``hanging`` in its run, then waits (up to 120 s) — like the real
+  trainer, SIGINT makes it exit 130 with the checkpoint kept.
 
 Errors: every instance of object k has ADD-S ``scale × (i+1)/n`` (i its index), ADD = 1.5 × that.
 ``scale`` depends on the switches in the predictions (``SCALES``), so a table's ordering is known.
@@ -16,7 +19,9 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
+import time
 from pathlib import Path
 
 N_INST = 30
@@ -61,6 +66,12 @@ def _train(argv):
     if os.environ.get("FAKE_KILL_ONCE") == "1" and not ck.exists():
         ck.write_text("partial")
         return 130
+    if os.environ.get("FAKE_HANG") and os.environ["FAKE_HANG"] in " ".join(argv) and not ck.exists():
+        signal.signal(signal.SIGINT, lambda *a: sys.exit(130))
+        ck.write_text("partial")
+        (run / "hanging").write_text(str(os.getpid()))
+        time.sleep(120)
+        return 1
     if ck.exists() and "--resume" not in argv:
         return 3  # a real trainer would refuse to overwrite silently; the runner must resume
     (run / "config.json").write_text(json.dumps({"overrides": _sets(argv)}))
