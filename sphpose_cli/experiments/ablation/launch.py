@@ -17,12 +17,12 @@ cancelled or timed-out run gets a new job that resumes it. A job that reaches it
 
 from __future__ import annotations
 
-import functools
 import os
 import shlex
 import shutil
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -127,14 +127,24 @@ def torchrun_prefix(gpus: int) -> list[str]:
 
 # --------------------------------------------------------------------------- the job
 
-#: the commands of a job ignore submitit's time-limit signal (SIGUSR2): the job checkpoints them.
-job_runner = functools.partial(subprocess_runner, ignore_signals=(signal.SIGUSR2,))
+_STOP = threading.Event()
+
+
+def job_runner(argv: list[str], log: Path, env: dict) -> int:
+    """The :data:`~.runner.CommandRunner` of a job. Its commands ignore SIGUSR2 and SIGTERM: Slurm
+    sends those to every process of a job (time limit, ``scancel``), and only the job acts on
+    them, by one SIGINT to the command (the trainer saves ``latest.pt`` and exits). Once the job
+    is told to stop, no further command starts (exit code 130)."""
+    if _STOP.is_set():
+        return 130
+    return subprocess_runner(argv, log, env, ignore_signals=(signal.SIGUSR2, signal.SIGTERM))
 
 
 def _stop(signum, frame) -> None:  # noqa: ARG001 - signal handler
-    """SIGTERM/SIGINT in a job (scancel, a killed sweep): let the training save, then stop."""
-    interrupt_running(SAVE_GRACE_S)
-    raise SystemExit(128 + signum)
+    """SIGTERM/SIGINT in a job (scancel, a killed sweep): the running command saves and exits;
+    the run then fails as "exited 130" and a resubmission resumes it."""
+    _STOP.set()
+    interrupt_running()
 
 
 class RunJob(Checkpointable):
@@ -209,7 +219,11 @@ def executor(launcher: str, folder: Path, slurm: SlurmOptions, name: str):
         return ex
     if launcher != "slurm":
         raise SphposeError(f"--launcher must be one of {', '.join(LAUNCHERS)}, got {launcher!r}")
-    ex = submitit.SlurmExecutor(folder=str(folder))
+    try:
+        ex = submitit.SlurmExecutor(folder=str(folder))
+    except RuntimeError as exc:  # no srun on this machine
+        raise SphposeError(f"--launcher slurm: {exc} (submit from a Slurm login node, or use "
+                           "--launcher local)") from None
     params = dict(job_name=name, time=slurm.time, nodes=1, ntasks_per_node=1, signal_delay_s=120,
                   stderr_to_stdout=True, additional_parameters=extra_parameters(slurm.extra))
     for k in ("partition", "cpus_per_task", "mem", "account"):
