@@ -8,6 +8,7 @@ only that run, resuming its checkpoint.
 from __future__ import annotations
 
 import csv
+import functools
 import os
 import signal
 import time
@@ -25,8 +26,8 @@ from sphpose_cli.experiments.ablation.runner import EVAL_MARKER, TRAIN_MARKER
 FIVE = 5.0555556  # fake errors: AUC = 100 (1 - FIVE · scale), see test_runner
 
 
-def _sweep(kit, lines=None, **kw):
-    opts = AblateOptions(suites=["matching"], profile="mini", launcher="local", jobs=2, poll_s=0.1, **kw)
+def _sweep(kit, lines=None, launcher="local", **kw):
+    opts = AblateOptions(suites=["matching"], profile="mini", launcher=launcher, jobs=2, poll_s=0.1, **kw)
     return run_ablations(opts, sphpose=kit.script, backend=SphposeConfigBackend(),
                          log=(lines.append if lines is not None else (lambda s: None)))
 
@@ -59,46 +60,53 @@ def reap(tmp_path):
 
 
 def test_local_launcher_sweep_kill_and_resubmit(kit, fake_env, tmp_path, monkeypatch, reap):
+    sweep_kill_and_resubmit(kit, fake_env, tmp_path, monkeypatch, "local",
+                            lambda job_id: os.kill(int(job_id), signal.SIGTERM))
+
+
+def sweep_kill_and_resubmit(kit, fake_env, tmp_path, monkeypatch, launcher, kill, timeout=20.0):
+    """The scenario, for either launcher: ``kill(job_id)`` stops a running job."""
+    sweep = functools.partial(_sweep, launcher=launcher)
     runs = tmp_path / "runs" / "ablations"
     out = tmp_path / "results" / "ablations"
 
     # 1. submit without waiting; `closest` hangs in its training (checkpoint written)
     monkeypatch.setenv("FAKE_HANG", "matching=closest")
-    rep = _sweep(kit, wait=False)
+    rep = sweep(kit, wait=False)
     keys = {v: rep.plan.refs[("matching", v)].run_key for v in ("closest", "bipartite")}
     assert len(set(keys.values())) == 2 and not out.exists()       # nothing collected yet
     for key in keys.values():
         rec = read_record(runs / key)
-        assert rec.launcher == "local" and Path(rec.folder) == Path("runs/ablations") / key / "submitit"
+        assert rec.launcher == launcher and Path(rec.folder) == Path("runs/ablations") / key / "submitit"
     _wait(lambda: (runs / keys["bipartite"] / "eval" / "default" / EVAL_MARKER).is_file()
-          and (runs / keys["closest"] / "hanging").is_file(), "jobs did not get going")
+          and (runs / keys["closest"] / "hanging").is_file(), "jobs did not get going", timeout)
 
     # 2. --status: one row per variant, with its job and log; nothing submitted
     lines: list[str] = []
-    status = _sweep(kit, lines, status=True)
-    _wait(lambda: _sweep(kit, status=True).states[keys["bipartite"]].state == "cached", "bipartite unfinished")
+    status = sweep(kit, lines, status=True)
+    _wait(lambda: sweep(kit, status=True).states[keys["bipartite"]].state == "cached", "bipartite unfinished", timeout)
     assert status.states[keys["closest"]].state == "running"
     row = next(x for x in lines if x.startswith("matching/closest"))
     rec = read_record(runs / keys["closest"])
     assert "running" in row and rec.job_id in row and str(rec.log) in row
 
     # 3. kill the sweep: the running job is terminated (its training saves and exits)
-    os.kill(int(rec.job_id), signal.SIGTERM)
-    _wait(lambda: _sweep(kit, status=True).states[keys["closest"]].state == "failed", "job not dead")
+    kill(rec.job_id)
+    _wait(lambda: sweep(kit, status=True).states[keys["closest"]].state == "failed", "job not dead", timeout)
     assert (runs / keys["closest"] / "checkpoints" / "latest.pt").read_text() == "partial"
     assert not (runs / keys["closest"] / TRAIN_MARKER).exists()
 
     # 4. --collect writes what the cache has, submits nothing; the killed row is FAILED
     fake_env.write_text("")
     with pytest.raises(SphposeError, match="matching/closest: failed"):
-        _sweep(kit, collect=True)
+        sweep(kit, collect=True)
     assert kit.calls(fake_env, "train") == []
     assert _table(out / "matching.csv")["closest"]["auc_adds"] == ""
     assert "FAILED" in (out / "matching.md").read_text()
 
     # 5. --dry-run: the killed run would be submitted (with its commands), the finished skipped
     lines = []
-    _sweep(kit, lines, dry_run=True)
+    sweep(kit, lines, dry_run=True)
     text = "\n".join(lines)
     assert f"job {keys['closest']} [matching/closest]: submit" in text
     assert f"job {keys['bipartite']} [matching/bipartite]: skip (cached)" in text
@@ -108,7 +116,7 @@ def test_local_launcher_sweep_kill_and_resubmit(kit, fake_env, tmp_path, monkeyp
     # 6. resubmit and wait: only `closest` runs again, resuming its checkpoint
     monkeypatch.delenv("FAKE_HANG")
     lines = []
-    rep = _sweep(kit, lines)
+    rep = sweep(kit, lines)
     trains = kit.calls(fake_env, "train")
     assert len(trains) == 1 and "model.matching=closest" in trains[0]["argv"] and "--resume" in trains[0]["argv"]
     assert len(kit.calls(fake_env, "infer")) == 1
@@ -125,7 +133,7 @@ def test_local_launcher_sweep_kill_and_resubmit(kit, fake_env, tmp_path, monkeyp
 
     # 7. once more: everything cached, nothing submitted
     fake_env.write_text("")
-    _sweep(kit)
+    sweep(kit)
     assert [c["cmd"] for c in kit.calls(fake_env)] == ["prepare"]   # resumable: a no-op when complete
 
 
