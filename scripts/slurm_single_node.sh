@@ -66,7 +66,6 @@ MinJobAge=30
 NodeName=$HOST NodeAddr=127.0.0.1 CPUs=$CPUS RealMemory=$MEM_MB State=UNKNOWN
 PartitionName=debug Nodes=$HOST Default=YES MaxTime=INFINITE State=UP OverSubscribe=YES
 EOF
-: > "$CONF_DIR/cgroup.conf"
 
 echo "== slurmctld, slurmd"
 pgrep -x slurmctld >/dev/null || slurmctld
