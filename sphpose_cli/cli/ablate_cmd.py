@@ -64,7 +64,7 @@ def ablate_cmd(
                          seed=seed, out=out, runs_root=runs, epochs=epochs, device=device,
                          max_steps=-1 if max_steps is None else max_steps, launcher=launcher,
                          slurm=slurm, status=status, collect=collect, dry_run=dry_run, wait=not no_wait)
-    report = run_ablations(opts, log=lambda s: console.print(s, markup=False, highlight=False))
+    report = run_ablations(opts, log=lambda s: console.print(s, markup=False, highlight=False, soft_wrap=True))
     if report.written:
         console.print(f"wrote {len(report.written)} files under {out} in {report.seconds / 60:.1f} min",
                       markup=False)

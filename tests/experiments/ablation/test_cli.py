@@ -36,3 +36,15 @@ def test_docs_list_every_variant_and_override():
             assert o in row, (name, o)
         if not train and not infer:
             assert "(base)" in row, name
+
+
+def test_bad_launcher_and_status_without_data_are_one_line(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(app, ["ablate", "--suite", "matching", "--profile", "mini", "--launcher", "pbs"])
+    assert res.exit_code == 2 and "--launcher must be one of local, slurm" in res.output
+    res = CliRunner().invoke(app, ["ablate", "--suite", "matching", "--profile", "mini", "--status"])
+    assert res.exit_code == 2 and "synthetic-mini: dataset folder not found" in res.output
+    assert not (tmp_path / "datasets").exists()          # --status never renders
+    res = CliRunner().invoke(app, ["ablate", "--suite", "mnist", "--launcher", "slurm", "--time", "soon",
+                                   "--dry-run"])
+    assert res.exit_code == 2 and "--time" in res.output and "Traceback" not in res.output
