@@ -1,11 +1,15 @@
-"""``sphpose ablate``: the paper's ablation tables as cached, parallel runs (issue #8).
+"""``sphpose ablate``: the paper's ablation tables as cached runs (issues #8, #14).
 
 - :mod:`.suites` — the data: variants as config overrides of one base config, metrics,
   the paper's reported values, per-profile epochs.
 - :mod:`.plan` — dedupe variants into distinct trainings by config hash.
-- :mod:`.runner` — run trainings/inference/evaluation as subprocesses (cache, resume, jobs).
-- :mod:`.metrics` — AUC / 0.1 d accuracy from the evaluator's ``errors.csv``.
-- :mod:`.tables`, :mod:`.figure` — CSV + Markdown tables with the paper beside ours; summary PNG.
+- :mod:`.runner` — one run's train → infer → eval as subprocesses (cache markers, resume),
+  and the in-process pool (``--jobs``).
+- :mod:`.launch`, :mod:`.jobs` — each run as a submitit job (``--launcher local|slurm``), the job
+  records and the per-run states (``--status``).
+- :mod:`.metrics` — AUC / 0.1 d accuracy (percent) from the evaluator's ``errors.csv``.
+- :mod:`.collect`, :mod:`.tables`, :mod:`.figure` — the tables (CSV + Markdown with the paper
+  beside ours) and the summary PNG, written once by the collecting process.
 - :mod:`.ablate` — :func:`run_ablations`, the one entry point the CLI calls.
 """
 
