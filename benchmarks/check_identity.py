@@ -32,7 +32,7 @@ def _fixtures():
 VARIANTS = {
     "mini": [],
     "poisson": ["model.sampler=poisson", "model.global_feature=0"],
-    "mlp": ["model.rotation_head=mlp"],
+    "mlp": ["sphere.head=mlp"],
     "nosphere": ["model.use_sphere=false"],
     "cnn": ["model.regression=cnn"],
     "param": ["model.target=parameter"],
@@ -40,7 +40,7 @@ VARIANTS = {
     "norefine": ["model.refine=false"],
     "nodepth": ["model.use_depth=false"],
     "maxinst": ["model.max_train_instances=1", "model.kp_relative=false", "model.coarse_feature=false"],
-    "closest": ["model.matching=closest", "model.t_from_centre=false"],
+    "closest": ["graph.matching=closest", "model.t_from_centre=false"],
     "icp": ["model.icp=true", "model.mask_depth_band=0.1", "model.min_mask_px=1"],
 }
 

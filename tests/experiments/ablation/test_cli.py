@@ -6,10 +6,10 @@ from pathlib import Path
 
 from typer.testing import CliRunner
 
-from sphpose_cli.ablation.suites import VARIANTS, variant_overrides
+from sphpose_cli.experiments.ablation.suites import VARIANTS, variant_overrides
 from sphpose_cli.cli.main import app
 
-DOCS = Path(__file__).resolve().parents[2] / "docs" / "ablations.md"
+DOCS = Path(__file__).resolve().parents[3] / "docs" / "ablations.md"
 
 
 def test_unknown_suite_is_one_line_exit_2(tmp_path, monkeypatch):
@@ -36,3 +36,15 @@ def test_docs_list_every_variant_and_override():
             assert o in row, (name, o)
         if not train and not infer:
             assert "(base)" in row, name
+
+
+def test_bad_launcher_and_status_without_data_are_one_line(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(app, ["ablate", "--suite", "matching", "--profile", "mini", "--launcher", "pbs"])
+    assert res.exit_code == 2 and "--launcher must be one of local, slurm" in res.output
+    res = CliRunner().invoke(app, ["ablate", "--suite", "matching", "--profile", "mini", "--status"])
+    assert res.exit_code == 2 and "synthetic-mini: dataset folder not found" in res.output
+    assert not (tmp_path / "datasets").exists()          # --status never renders
+    res = CliRunner().invoke(app, ["ablate", "--suite", "mnist", "--launcher", "slurm", "--time", "soon",
+                                   "--dry-run"])
+    assert res.exit_code == 2 and "--time" in res.output and "Traceback" not in res.output
