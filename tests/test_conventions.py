@@ -59,10 +59,10 @@ def test_pixel_centres_at_integer_coordinates():
 
 def test_bop_files_mm_inside_metres(tmp_path, rng):
     from sphpose_cli.data.bop import BopDataset, CameraInfo, GtInstance, write_scene
-    from sphpose_cli.data.toy import make_toy_dataset
+    from tests.toy_bop import make_solids_bop
     from sphpose_cli.eval.predictions import PosePrediction, read_bop_csv, write_bop_csv
 
-    root = make_toy_dataset(tmp_path / "d", n_scenes=1, n_images=1)
+    root = make_solids_bop(tmp_path / "d", n_scenes=1, n_images=1)
     write_scene(root / "test" / "000048", {1: [GtInstance(1, np.eye(3), np.array([0.01, 0.0, 0.5]))]},
                 {1: CameraInfo(np.eye(3))})
     raw = json.loads((root / "test" / "000048" / "scene_gt.json").read_text())

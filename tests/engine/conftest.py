@@ -1,4 +1,4 @@
-"""Engine test fixtures: a tiny rendered BOP dataset and a stand-in network with the contract's
+"""Engine test fixtures: the toy BOP dataset (``tests/toy_bop.py``) and a stand-in network with the contract's
 interface (``forward(batch)`` → losses, ``predict(rgb, depth, K, gt_instances)`` → detections),
 so that the training engine is tested on its own."""
 
@@ -11,75 +11,9 @@ import numpy as np
 import pytest
 import torch
 
-from sphpose_cli.data.bop import CameraInfo, GtInstance, gt_info_from_masks, object_info_from_points
-from sphpose_cli.data.bop import write_camera_json, write_models_info, write_scene
-from sphpose_cli.data.images import metres_to_depth, write_mask, write_rgb, write_u16
-from sphpose_cli.data.manifest import Manifest, ManifestObject
-from sphpose_cli.data.ply import PlyData, write_ply
-from sphpose_cli.engine.overlay import silhouette
 from sphpose_cli.engine.runconfig import Factory
-from sphpose_cli.geometry.rotations import random_rotations
-
-W, H = 64, 48
-K_TOY = np.array([[60.0, 0, 32.0], [0, 60.0, 24.0], [0, 0, 1]])
-COLOURS = {1: (200, 40, 40), 2: (40, 200, 60), 3: (50, 60, 220)}
-
-
-def _box(sx, sy, sz):
-    v = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) * [sx, sy, sz] / 2
-    f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                  [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
-    return v, f
-
-
-def make_toy_bop(root: Path, obj_ids=(1, 2), train_scenes=2, train_images=5, test_images=3, seed=0,
-                 name="toy") -> Path:
-    """A BOP folder (64x48) with box objects: rgb, 16-bit depth (0.1 mm units), visible masks, gt_info."""
-    rng = np.random.default_rng(seed)
-    shapes = {1: (0.06, 0.04, 0.03), 2: (0.05, 0.05, 0.05), 3: (0.08, 0.02, 0.02)}
-    meshes, infos = {}, []
-    for i in obj_ids:
-        v, f = _box(*shapes[i])
-        meshes[i] = (v, f)
-        write_ply(root / "models" / f"obj_{i:06d}.ply", PlyData(v * 1000.0, f))
-        infos.append(object_info_from_points(i, f"box{i}", v))
-    write_models_info(root, infos)
-    write_camera_json(root, K_TOY, W, H, 0.1)
-    Manifest([ManifestObject(i, f"box{i}", i == 2) for i in obj_ids], name=name,
-             splits={"train": ["train"], "test": ["test"]}).save(root)
-    for split, scenes, n_im in (("train", train_scenes, train_images), ("test", 1, test_images)):
-        for sc in range(scenes):
-            gts, cams, gtinfo = {}, {}, {}
-            d = root / split / f"{sc:06d}"
-            for im in range(n_im):
-                Rs = random_rotations(len(obj_ids), rng)
-                inst = [GtInstance(o, Rs[j], np.array([rng.uniform(-0.06, 0.06), rng.uniform(-0.04, 0.04),
-                                                       rng.uniform(0.35, 0.5)])) for j, o in enumerate(obj_ids)]
-                rgb = np.full((H, W, 3), 90, np.uint8) + rng.integers(0, 20, (H, W, 3)).astype(np.uint8)
-                depth = np.zeros((H, W), np.float64)
-                full = [silhouette(meshes[g.obj_id][0], g.R_m2c, g.t_m2c, K_TOY, (H, W), meshes[g.obj_id][1])
-                        for g in inst]
-                owner = -np.ones((H, W), int)
-                for j in sorted(range(len(inst)), key=lambda j: -inst[j].t_m2c[2]):  # far first
-                    owner[full[j]] = j
-                    rgb[full[j]] = COLOURS[inst[j].obj_id]
-                    depth[full[j]] = inst[j].t_m2c[2]
-                write_rgb(d / "rgb" / f"{im:06d}.png", rgb)
-                write_u16(d / "depth" / f"{im:06d}.png", metres_to_depth(depth, 0.1))
-                gtinfo[im] = []
-                for j in range(len(inst)):
-                    vis = owner == j
-                    write_mask(d / "mask_visib" / f"{im:06d}_{j:06d}.png", vis)
-                    gtinfo[im].append(gt_info_from_masks(full[j], vis))
-                gts[im], cams[im] = inst, CameraInfo(K_TOY, 0.1)
-            write_scene(d, gts, cams, gtinfo)
-    return root
-
-
-# --------------------------------------------------------------------------- stand-in network
-
-
-from sphpose_cli.model.network import Detection  # noqa: E402  (the stand-in returns the real record)
+from sphpose_cli.model.network import Detection  # the stand-in returns the real record
+from tests.toy_bop import make_toy_bop
 
 
 @dataclass

@@ -14,7 +14,9 @@ from sphpose_cli.cli.main import app
 from sphpose_cli.data.images import write_rgb
 from sphpose_cli.eval.predictions import read_bop_csv
 
-from .conftest import make_toy_bop, toy_factory
+from tests.toy_bop import make_toy_bop
+
+from .conftest import toy_factory
 
 runner = CliRunner()
 

@@ -12,7 +12,7 @@ from sphpose_cli.engine.logging import read_metrics
 from sphpose_cli.engine.train import TrainOptions, lr_factor, run_train
 from sphpose_cli.errors import SphposeError
 
-from .conftest import make_toy_bop
+from tests.toy_bop import make_toy_bop
 
 SET = ["train.batch_size=3", "train.log_every=1", "train.warmup_steps=2"]
 

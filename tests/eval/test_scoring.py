@@ -99,9 +99,9 @@ def test_errors_csv_round_trip_exact(toy, tmp_path, rng):
 
 def test_duplicate_instances_get_one_prediction(tmp_path, rng):
     from sphpose_cli.data.bop import BopDataset, CameraInfo, GtInstance, write_scene
-    from sphpose_cli.data.toy import make_toy_dataset
+    from tests.toy_bop import make_solids_bop
 
-    root = make_toy_dataset(tmp_path / "d", n_scenes=1, n_images=1)
+    root = make_solids_bop(tmp_path / "d", n_scenes=1, n_images=1)
     I = np.eye(3)
     write_scene(root / "test" / "000048", {1: [GtInstance(1, I, np.array([0, 0, 1.0])),
                                                GtInstance(1, I, np.array([0.2, 0, 1.0]))]},

@@ -27,9 +27,6 @@ from sphpose_cli.data.bop import CameraInfo, GtInstance, write_scene
 from sphpose_cli.errors import InputError, SphposeError
 from sphpose_cli.utils.atomic import write_json
 
-#: ``progress(stage, n_done_increment, n_total)``: the library's progress hook (CLI draws a bar).
-ProgressFn = Callable[[str, int, int], None]
-
 STAMP = ".sphpose_scene"
 REPORT = "prepare_report.json"
 MAX_TRANSLATION_M = 20.0  # a YCB/LINEMOD object farther than this is a unit error (mm read as m)
@@ -359,6 +356,3 @@ def run_tasks(fn: Callable, tasks: list, workers: int = 1) -> Iterator[tuple[int
 def chunks(seq: list, size: int) -> list[list]:
     return [seq[i:i + size] for i in range(0, len(seq), size)]
 
-
-def noop_progress(stage: str, n: int, total: int) -> None:
-    """The default progress hook: does nothing."""

@@ -20,14 +20,15 @@ import numpy as np
 from sphpose_cli.data.bop import write_camera_json, write_models_info, write_scene
 from sphpose_cli.data.convert import fuse as fuse_mod
 from sphpose_cli.data.convert import pipeline
-from sphpose_cli.data.convert.common import (ProgressFn, Report, check_link_mode, chunks, file_stats, fingerprint,
-                                             noop_progress, run_tasks)
+from sphpose_cli.data.convert.common import (Report, check_link_mode, chunks, file_stats, fingerprint,
+                                             run_tasks)
 from sphpose_cli.data.convert.linemod_source import (OBJECTS, SPLITS, SYMMETRIC, frame_files, load_yaml_dict,
                                                      read_key, read_split)
 from sphpose_cli.data.convert.models import linemod_object_info, parse_models_info_yml
 from sphpose_cli.data.manifest import Manifest, ManifestObject
 from sphpose_cli.data.ply import PlyData, read_ply, write_ply
 from sphpose_cli.errors import InputError
+from sphpose_cli.utils.progress import Progress, or_null
 
 VERSION = 1
 LM_K = np.array([[572.4114, 0.0, 325.2611], [0.0, 573.57043, 242.04899], [0.0, 0.0, 1.0]])
@@ -69,7 +70,7 @@ def _jobs(src: Path, options: dict) -> tuple[list[pipeline.SceneJob], int]:
 
 def prepare_linemod(src: str | Path, out: str | Path, backgrounds: str | Path | None = None, n_fuse: int = 0,
                     seed: int = 0, workers: int = 1, masks: bool = True, link_mode: str = "symlink",
-                    skip_bad: bool = False, progress: ProgressFn = noop_progress) -> Report:
+                    skip_bad: bool = False, progress: Progress | None = None) -> Report:
     """Convert Linemod_preprocessed ``src`` into a BOP folder ``out``.
 
     Args:
@@ -127,7 +128,7 @@ def _train_sources(out: Path) -> dict[int, list[str]]:
     return srcs
 
 
-def _fuse(out: Path, n: int, seed: int, bgs: list[Path], reader, workers: int, progress: ProgressFn) -> int:
+def _fuse(out: Path, n: int, seed: int, bgs: list[Path], reader, workers: int, progress: Progress | None) -> int:
     """Compose ``n`` fuse images (resumable: an image with its info record is done)."""
     sources = _train_sources(out)
     fp = fingerprint([VERSION, n, seed, [str(b) for b in bgs], sources])
@@ -142,9 +143,11 @@ def _fuse(out: Path, n: int, seed: int, bgs: list[Path], reader, workers: int, p
         rec = fuse_mod.load_record(fdir / f"{i:06d}_info.json")
         (records.append(rec) if rec is not None else todo.append(i))
     tasks = [(out, ids, seed, bgs, sources, reader) for ids in chunks(todo, 25)]
+    progress = or_null(progress)
+    progress.start(len(todo), "fuse")
     for k, recs in run_tasks(fuse_mod.fuse_chunk, tasks, workers):
         records.extend(recs)
-        progress("fuse", len(recs), len(todo))
+        progress.advance(len(recs))
     for obj, (gt, cams, info) in fuse_mod.scenes_from_records(records).items():
         write_scene(out / fuse_mod.SPLIT / f"{obj:06d}", gt, cams, info)
     return len(todo)

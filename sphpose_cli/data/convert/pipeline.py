@@ -14,8 +14,9 @@ from pathlib import Path
 from typing import Callable
 
 from sphpose_cli.data.bop import CameraInfo
-from sphpose_cli.data.convert.common import (Frame, ProgressFn, Report, begin_scene, chunks, commit_scene,
-                                             noop_progress, run_tasks, scene_done, write_frames)
+from sphpose_cli.data.convert.common import (Frame, Report, begin_scene, chunks, commit_scene, run_tasks,
+                                             scene_done, write_frames)
+from sphpose_cli.utils.progress import Progress, or_null
 from sphpose_cli.errors import InputError
 
 CHUNK = 200  # frames per worker task
@@ -50,7 +51,7 @@ def _validate_chunk(args: tuple[Callable, list]) -> list[tuple]:
 
 
 def validate(out: Path, jobs: list[SceneJob], reader: Callable, workers: int, skip_bad: bool,
-             report: Report, progress: ProgressFn = noop_progress) -> dict[str, list[Frame]]:
+             report: Report, progress: Progress | None = None) -> dict[str, list[Frame]]:
     """Phase 1: read every frame of the jobs not yet done. Returns {job.name: [Frame]}.
 
     ``reader(key) -> Frame | None`` (None: no file of the frame exists, recorded as missing).
@@ -64,13 +65,15 @@ def validate(out: Path, jobs: list[SceneJob], reader: Callable, workers: int, sk
             owner.append(j)
     frames: dict[str, list[Frame]] = {j.name: [] for j in todo}
     results: dict[int, list] = {}
+    progress = or_null(progress)
+    progress.start(total, "validate")
     for i, res in run_tasks(_validate_chunk, tasks, workers):
         if not skip_bad:
             for r in res:
                 if r[0] == "bad":
                     raise InputError(r[2], r[3], line=r[4])
         results[i] = res
-        progress("validate", len(res), total)
+        progress.advance(len(res))
     for i in sorted(results):
         j = owner[i]
         for r in results[i]:
@@ -89,7 +92,7 @@ def _write_chunk(args: tuple) -> dict:
 
 
 def write(out: Path, jobs: list[SceneJob], frames: dict[str, list[Frame]], masks: bool, link_mode: str,
-          workers: int, progress: ProgressFn = noop_progress, full_is_visible: bool = False) -> int:
+          workers: int, progress: Progress | None = None, full_is_visible: bool = False) -> int:
     """Phase 2: write the validated scenes (links, masks, JSONs), each committed whole.
 
     Returns the number of frames written.
@@ -104,11 +107,13 @@ def write(out: Path, jobs: list[SceneJob], frames: dict[str, list[Frame]], masks
             owner.append(j)
     left = {j.name: sum(1 for o in owner if o is j) for j in todo}
     info: dict[str, dict] = {j.name: {} for j in todo}
+    progress = or_null(progress)
+    progress.start(total, "write")
     for i, res in run_tasks(_write_chunk, tasks, workers):
         j = owner[i]
         info[j.name].update(res)
         left[j.name] -= 1
-        progress("write", len(tasks[i][1]), total)
+        progress.advance(len(tasks[i][1]))
         if left[j.name] == 0:
             frs = frames[j.name]
             gt = {f.im_id: f.gts for f in frs}

@@ -17,14 +17,14 @@ import numpy as np
 
 from sphpose_cli.data.bop import write_camera_json
 from sphpose_cli.data.convert import pipeline
-from sphpose_cli.data.convert.common import (ProgressFn, Report, check_link_mode, file_stats, fingerprint,
-                                             noop_progress)
+from sphpose_cli.data.convert.common import Report, check_link_mode, file_stats, fingerprint
 from sphpose_cli.data.convert.models import YCB_MODEL_FRAME, read_ycb_models, write_ycb_models, ycbv_offset_mm
 from sphpose_cli.data.convert.ycb_source import (K_CMU, K_UW, SPLITS, SYMMETRIC_NAMES, SYN_SPLIT, bop_scene,
                                                  frame_prefix, read_classes, read_frame, read_image_set,
                                                  syn_frames, video_camera)
 from sphpose_cli.data.manifest import Manifest, ManifestObject
 from sphpose_cli.errors import InputError, SphposeError
+from sphpose_cli.utils.progress import Progress
 
 VERSION = 1
 
@@ -74,7 +74,7 @@ def _job(src: Path, folder: str, scene: int, keys: list, options: dict) -> pipel
 
 def prepare_ycb(src: str | Path, out: str | Path, splits: tuple[str, ...] = ("train", "keyframe"),
                 syn: bool = False, workers: int = 1, masks: bool = True, link_mode: str = "symlink",
-                skip_bad: bool = False, progress: ProgressFn = noop_progress) -> Report:
+                skip_bad: bool = False, progress: Progress | None = None) -> Report:
     """Convert YCB_Video_Dataset ``src`` into a BOP folder ``out``.
 
     Args:
@@ -83,7 +83,7 @@ def prepare_ycb(src: str | Path, out: str | Path, splits: tuple[str, ...] = ("tr
         masks: write ``mask_visib`` from ``-label.png`` (off: metadata and links only).
         link_mode: ``symlink`` or ``hardlink``; images are never copied.
         skip_bad: record bad frames in ``prepare_report.json`` instead of stopping.
-        progress: ``progress(stage, n_done, n_total)`` hook.
+        progress: receives the stages validate and write (:class:`~sphpose_cli.utils.progress.Progress`).
     Returns: the :class:`Report` (also written to ``out/prepare_report.json``).
     """
     src, out = Path(src), Path(out)

@@ -33,6 +33,7 @@ from sphpose_cli.data.synthetic.backgrounds import BackgroundSource, list_backgr
 from sphpose_cli.data.synthetic.profiles import SyntheticProfile, get_profile
 from sphpose_cli.errors import InputError
 from sphpose_cli.utils.atomic import atomic_dir, write_json
+from sphpose_cli.utils.progress import Progress, or_null
 
 GENERATOR = "sphpose-synthetic/1"
 MARKER = ".sphpose_synthetic.json"
@@ -166,7 +167,7 @@ def _render_job(args) -> tuple[str, int, int]:
 
 def prepare_synthetic(out: str | Path, profile: str = "mini", seed: int = 0, models_dir: str | Path | None = None,
                       backgrounds_dir: str | Path | None = None, workers: int = 1,
-                      progress: Callable[[int, int], None] | None = None, limit_frames: int | None = None,
+                      progress: Progress | None = None, limit_frames: int | None = None,
                       limit_scenes: int | None = None, noise: bool = True, backend: str = "auto",
                       warn: Callable[[str], None] | None = None) -> dict:
     """Render (or finish) the synthetic dataset in ``out``; returns a summary dict.
@@ -177,13 +178,14 @@ def prepare_synthetic(out: str | Path, profile: str = "mini", seed: int = 0, mod
         models_dir: the user's meshes (:mod:`.user_models`) instead of the built-in set.
         backgrounds_dir: JPEG/PNG folder for backgrounds; None: procedural.
         workers: processes, each with its own GL context.
-        progress: called as ``progress(done_frames, total_frames)``.
+        progress: one stage "render" counting frames (:class:`~sphpose_cli.utils.progress.Progress`).
         limit_frames / limit_scenes: caps per scene / per split (tests, quick looks).
         noise: sensor noise on depth and RGB (off for exactness tests).
     Raises:
         InputError / SphposeError for bad input, before anything is written.
     """
     t0 = time.time()
+    progress = or_null(progress)
     prof = get_profile(profile)
     out = Path(out)
     # ---- validate every input before writing anything
@@ -201,8 +203,7 @@ def prepare_synthetic(out: str | Path, profile: str = "mini", seed: int = 0, mod
     jobs = plan_jobs(prof, seed, limit_frames, limit_scenes)
     total = sum(j.n_frames for j in jobs)
     if resumed and (out / "dataset.json").is_file():
-        if progress:
-            progress(total, total)
+        progress.start(total, "render", done=total)
         return {"out": str(out), "status": "already complete", "frames": _count(jobs), "rendered_frames": 0,
                 "seconds": time.time() - t0, "renderer": None}
     # ---- models, camera, marker
@@ -220,9 +221,8 @@ def prepare_synthetic(out: str | Path, profile: str = "mini", seed: int = 0, mod
             shutil.rmtree(stale, ignore_errors=True)
     todo = [j for j in jobs if not (out / j.split / f"{j.scene_id:06d}" / "scene_gt_info.json").is_file()]
     done = total - sum(j.n_frames for j in todo)
-    if progress:
-        progress(done, total)
-    renderer_name = _run_jobs(out, todo, meshes, bg_files, prof, noise, backend, workers, progress, done, total)
+    progress.start(total, "render", done=done)
+    renderer_name = _run_jobs(out, todo, meshes, bg_files, prof, noise, backend, workers, progress)
     # ---- finish: targets, manifest (last)
     _write_test_targets(out, [j for j in jobs if j.split == "test"])
     _write_manifest(out, meshes, prof, seed, jobs, models_dir)
@@ -237,22 +237,15 @@ def _count(jobs: list[SceneJob]) -> dict[str, int]:
     return c
 
 
-def _run_jobs(out, todo, meshes, bg_files, prof, noise, backend, workers, progress, done, total) -> str | None:
+def _run_jobs(out, todo, meshes, bg_files, prof, noise, backend, workers, progress: Progress) -> str | None:
     if not todo:
         return None
     args = [(j, str(out / j.split / f"{j.scene_id:06d}")) for j in todo]
     if workers <= 1 or len(todo) == 1:
         _init_worker(meshes, bg_files, prof, noise, backend, single_thread=False)
-        counter = [done]
-
-        def tick():
-            counter[0] += 1
-            if progress:
-                progress(counter[0], total)
-
         try:
             for j, d in args:
-                render_scene(j, Path(d), tick)
+                render_scene(j, Path(d), progress.advance)
             return _STATE["renderer"].name
         finally:
             _STATE.pop("renderer").close()
@@ -262,9 +255,7 @@ def _run_jobs(out, todo, meshes, bg_files, prof, noise, backend, workers, progre
     with ctx.Pool(min(workers, len(todo)), initializer=_init_worker,
                   initargs=(meshes, bg_files, prof, noise, backend, True)) as pool:
         for _split, _sid, n in pool.imap_unordered(_render_job, args):
-            done += n
-            if progress:
-                progress(done, total)
+            progress.advance(n)
     return f"{backend} x{workers} workers"
 
 
