@@ -49,7 +49,7 @@ class ToySet:
     t_high_m: tuple[float, float, float]
 
 
-def _box(sx: float, sy: float, sz: float) -> Mesh:
+def box_mesh(sx: float, sy: float, sz: float) -> Mesh:
     v = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) * [sx, sy, sz] / 2
     f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
                   [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
@@ -57,7 +57,7 @@ def _box(sx: float, sy: float, sz: float) -> Mesh:
 
 
 def _boxes() -> dict[int, Mesh]:
-    return {1: _box(0.06, 0.04, 0.03), 2: _box(0.05, 0.05, 0.05), 3: _box(0.08, 0.02, 0.02)}
+    return {1: box_mesh(0.06, 0.04, 0.03), 2: box_mesh(0.05, 0.05, 0.05), 3: box_mesh(0.08, 0.02, 0.02)}
 
 
 def _solids() -> dict[int, Mesh]:

@@ -7,31 +7,36 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Optional
+from typing import Annotated, Optional
 
 import typer
 
-from sphpose_cli.cli.common import command, console
+from sphpose_cli.cli.common import DataOpt, OutOpt, command, console
 from sphpose_cli.cli.main import app
 
 
 @command(app, "eval")
 def eval_cmd(
-    data: Path = typer.Option(..., "--data", help="BOP dataset folder (with optional dataset.json)."),
-    predictions: Path = typer.Option(..., "--predictions",
-                                     help="BOP results CSV, a PoseCNN/DenseFusion .mat folder, or an errors.csv."),
-    fmt: str = typer.Option("bop", "--format", help="bop | posecnn | densefusion | errors (re-table an errors.csv)."),
-    rois: Optional[Path] = typer.Option(None, "--rois", help="DenseFusion: the PoseCNN results folder (rois = classes)."),
-    posecnn_icp: bool = typer.Option(False, "--posecnn-icp", help="PoseCNN: score poses_icp instead of poses."),
-    split: str = typer.Option("test", "--split", help="BOP split folder of the ground truth."),
-    targets: Optional[Path] = typer.Option(None, "--targets",
-                                           help="test_targets_bop19.json or keyframe.txt: score only these."),
-    table: str = typer.Option(..., "--table", help="ycb (VOCap AUC, 0.1 m) | linemod (accuracy < 0.1 x diameter)."),
-    out: Path = typer.Option(..., "--out", help="Output folder: errors.csv, table_*.csv/.md/.tex, plots/."),
-    name: Optional[str] = typer.Option(None, "--name", help="Label of this run in tables and plots."),
-    plots: bool = typer.Option(True, "--plots/--no-plots", help="Write the accuracy-threshold PNGs."),
+    data: DataOpt,
+    predictions: Annotated[Path, typer.Option("--predictions", help="BOP results CSV, a PoseCNN/DenseFusion "
+                                              ".mat folder, or an errors.csv.")],
+    table: Annotated[str, typer.Option("--table", help="ycb (VOCap AUC, 0.1 m) | linemod (accuracy < 0.1 x "
+                                       "diameter).")],
+    out: OutOpt,
+    fmt: Annotated[str, typer.Option("--format", help="bop | posecnn | densefusion | errors (re-table an "
+                                     "errors.csv).")] = "bop",
+    rois: Annotated[Optional[Path], typer.Option("--rois", help="DenseFusion: the PoseCNN results folder "
+                                                 "(rois = classes).")] = None,
+    posecnn_icp: Annotated[bool, typer.Option("--posecnn-icp", help="PoseCNN: score poses_icp instead of "
+                                              "poses.")] = False,
+    split: Annotated[str, typer.Option("--split", help="BOP split folder of the ground truth.")] = "test",
+    targets: Annotated[Optional[Path], typer.Option("--targets", help="test_targets_bop19.json or "
+                                                    "keyframe.txt: score only these.")] = None,
+    name: Annotated[Optional[str], typer.Option("--name", help="Label of this run in tables and plots.")] = None,
+    plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Write the accuracy-threshold PNGs.")] = True,
 ) -> None:
-    """Score pose predictions: ADD, ADD-S, the YCB-Video AUC table or the LINEMOD 0.1d table."""
+    """Score pose predictions: ADD, ADD-S, the YCB-Video AUC table or the LINEMOD 0.1d table.
+    --out is the output folder (errors.csv, table_*.csv/.md/.tex, plots/, summary.json)."""
     from sphpose_cli.eval.run import run_eval
 
     summary = run_eval(data, predictions, fmt=fmt, split=split, targets=targets, table=table, out_dir=out,

@@ -7,8 +7,11 @@ from __future__ import annotations
 
 import typer
 
+from sphpose_cli.cli.common import OneLineGroup
+
 app = typer.Typer(
     name="sphpose",
+    cls=OneLineGroup,
     help="6DoF object pose estimation by spatial feature mapping: prepare datasets, train, "
     "infer, and score any method's poses with one evaluator.",
     no_args_is_help=True,
@@ -38,7 +41,7 @@ _register()
 
 
 def main() -> None:
-    """Console-script entry point."""
+    """Console-script entry point (usage errors and faults: one line, exit 2; see cli/common.py)."""
     app()
 
 

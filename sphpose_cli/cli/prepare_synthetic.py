@@ -7,39 +7,32 @@ from typing import Annotated, Optional
 
 import typer
 
-from sphpose_cli.cli.common import command, console, err_console
+from sphpose_cli.cli.common import OutOpt, ProfileOpt, RichProgress, SeedOpt, command, console, err_console
 from sphpose_cli.cli.main import prepare_app
 
 
 @command(prepare_app, "synthetic")
 def synthetic_cmd(
-    out: Annotated[Path, typer.Option("--out", help="Output folder (BOP layout + dataset.json).")],
-    profile: Annotated[str, typer.Option(help="mini (tests, demo), small (CPU ablations) or paper (YCB-Video-sized).")] = "mini",
-    seed: Annotated[int, typer.Option(help="Random seed: the same seed gives identical annotations.")] = 0,
+    out: OutOpt,
+    profile: ProfileOpt = "mini",
+    seed: SeedOpt = 0,
     models: Annotated[Optional[Path], typer.Option("--models", help="Folder of your own meshes (.obj/.ply/.glb/.stl, optional models.yaml).")] = None,
     backgrounds: Annotated[Optional[Path], typer.Option("--backgrounds", help="Folder of JPEG/PNG backgrounds (VOC JPEGImages, SUN2012); default procedural.")] = None,
-    workers: Annotated[int, typer.Option(help="Rendering processes (each its own GL context).")] = 1,
-    limit_frames: Annotated[Optional[int], typer.Option(hidden=True, help="Cap frames per scene.")] = None,
-    limit_scenes: Annotated[Optional[int], typer.Option(hidden=True, help="Cap scenes per split.")] = None,
+    workers: Annotated[int, typer.Option("--workers", min=1, help="Rendering processes (each its own GL context).")] = 1,
+    limit_frames: Annotated[Optional[int], typer.Option("--limit-frames", hidden=True, help="Cap frames per scene.")] = None,
+    limit_scenes: Annotated[Optional[int], typer.Option("--limit-scenes", hidden=True, help="Cap scenes per split.")] = None,
     no_noise: Annotated[bool, typer.Option("--no-noise", hidden=True, help="No sensor noise.")] = False,
 ) -> None:
-    """Render a YCB-Video-like RGB-D pose dataset (no download): cluttered, occluding,
-    symmetric objects on a table, written as a BOP folder. Resumable: rerun the same command
-    to continue a killed run."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
+    """Render a YCB-Video-like RGB-D pose dataset (no download) into the BOP folder --out:
+    cluttered, occluding, symmetric objects on a table. Resumable: rerun the same command to
+    continue a killed run. --profile: mini (tests, demo), small (CPU ablations) or paper
+    (YCB-Video-sized); the same --seed gives identical annotations."""
     from sphpose_cli.data.synthetic.prepare import prepare_synthetic
 
     def warn(msg: str) -> None:
         err_console.print(f"warning: {msg}", markup=False)
 
-    with Progress(TextColumn("rendering"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                  console=console, transient=True) as bar:
-        task = bar.add_task("render", total=None)
-
-        def progress(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
-
+    with RichProgress(unit="frames", transient=True) as progress:
         summary = prepare_synthetic(out, profile=profile, seed=seed, models_dir=models, backgrounds_dir=backgrounds,
                                     workers=workers, progress=progress, limit_frames=limit_frames,
                                     limit_scenes=limit_scenes, noise=not no_noise, warn=warn)

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from sphpose_cli.errors import InputError
-from sphpose_cli.utils.atomic import atomic_path
+from sphpose_cli.utils.atomic import write_image
 
 
 def _cv2():
@@ -19,12 +19,21 @@ def _cv2():
     return cv2
 
 
-def read_rgb(path: str | Path) -> np.ndarray:
-    """Read a colour image (PNG/JPEG; RGBA drops alpha, grey is repeated) as (H, W, 3) uint8 RGB."""
+def _imread(path: str | Path, what: str) -> np.ndarray:
+    """``cv2.imread(path, IMREAD_UNCHANGED)``; a missing or undecodable file is an InputError
+    (checked here, so OpenCV prints no warning of its own)."""
+    if not Path(path).is_file():
+        raise InputError(path, f"{what} not found" if not Path(path).exists() else f"{what} is not a file")
     cv2 = _cv2()
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
-        raise InputError(path, "cannot read image (missing or not an image)")
+        raise InputError(path, f"cannot read {what} (not an image OpenCV can decode)")
+    return img
+
+
+def read_rgb(path: str | Path) -> np.ndarray:
+    """Read a colour image (PNG/JPEG; RGBA drops alpha, grey is repeated) as (H, W, 3) uint8 RGB."""
+    img = _imread(path, "colour image")
     if img.dtype != np.uint8:
         raise InputError(path, f"colour image must be 8-bit, got {img.dtype}")
     if img.ndim == 2:
@@ -38,17 +47,12 @@ def write_rgb(path: str | Path, rgb: np.ndarray, jpeg_quality: int = 95) -> None
     """Atomically write (H, W, 3) uint8 RGB as PNG or JPEG (by suffix)."""
     cv2 = _cv2()
     params = [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality] if Path(path).suffix.lower() in (".jpg", ".jpeg") else []
-    with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), np.ascontiguousarray(rgb[:, :, ::-1]), params):
-            raise InputError(path, "cannot write image")
+    write_image(path, np.ascontiguousarray(rgb[:, :, ::-1]), params)
 
 
 def read_u16(path: str | Path) -> np.ndarray:
     """Read a single-channel 16-bit PNG (depth) as (H, W) uint16; anything else is an InputError."""
-    cv2 = _cv2()
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise InputError(path, "cannot read depth image (missing or not an image)")
+    img = _imread(path, "depth image")
     if img.ndim != 2 or img.dtype != np.uint16:
         raise InputError(path, f"depth must be a single-channel 16-bit PNG, got {img.dtype} with shape {img.shape}")
     return img
@@ -56,19 +60,14 @@ def read_u16(path: str | Path) -> np.ndarray:
 
 def write_u16(path: str | Path, img: np.ndarray) -> None:
     """Atomically write (H, W) uint16 as a 16-bit PNG."""
-    cv2 = _cv2()
     if img.dtype != np.uint16 or img.ndim != 2:
         raise ValueError(f"expected (H, W) uint16, got {img.dtype} {img.shape}")
-    with atomic_path(path) as tmp:
-        cv2.imwrite(str(tmp), img)
+    write_image(path, img)
 
 
 def read_mask(path: str | Path) -> np.ndarray:
     """Read a mask PNG (1- or 3-channel, 0/255 or 0/1) as (H, W) bool (any channel-0 value > 0)."""
-    cv2 = _cv2()
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise InputError(path, "cannot read mask image")
+    img = _imread(path, "mask image")
     if img.ndim == 3:
         img = img[:, :, 0]
     return img > 0
@@ -76,9 +75,7 @@ def read_mask(path: str | Path) -> np.ndarray:
 
 def write_mask(path: str | Path, mask: np.ndarray) -> None:
     """Atomically write (H, W) bool as a uint8 0/255 PNG (BOP's mask convention)."""
-    cv2 = _cv2()
-    with atomic_path(path) as tmp:
-        cv2.imwrite(str(tmp), (np.asarray(mask, dtype=bool).astype(np.uint8) * 255))
+    write_image(path, np.asarray(mask, dtype=bool).astype(np.uint8) * 255)
 
 
 def depth_to_metres(raw: np.ndarray, depth_scale_mm: float) -> np.ndarray:

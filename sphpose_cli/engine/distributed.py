@@ -100,3 +100,25 @@ def device_for(device: str, info: DistInfo) -> torch.device:
     if device.startswith("cuda") and info.enabled:
         return torch.device("cuda", info.local_rank)
     return torch.device(device)
+
+
+def check_device(device: str) -> None:
+    """Refuse a ``--device`` that this machine cannot run on, before anything is loaded or written.
+
+    Accepted: ``cpu``, ``cuda`` and ``cuda:N`` (with that GPU present).
+    Raises:
+        SphposeError: any other name, or CUDA asked for where there is none.
+    """
+    from sphpose_cli.errors import SphposeError
+
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError):
+        dev = None
+    if dev is None or dev.type not in ("cpu", "cuda"):
+        raise SphposeError(f"--device {device}: unknown device (use cpu, cuda or cuda:N)")
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            raise SphposeError(f"--device {device}: no CUDA GPU is available here (use --device cpu)")
+        if dev.index is not None and dev.index >= torch.cuda.device_count():
+            raise SphposeError(f"--device {device}: this machine has {torch.cuda.device_count()} CUDA GPU(s)")

@@ -7,19 +7,24 @@ points, keypoints — is inside the checkpoint).
 One frame → ``poses.json`` (a list of {object, obj_id, R_m2c 3×3, t_m2c (3,) metres, score,
 R_coarse 3×3}) and ``overlay.png``. A split → a BOP CSV (``scene_id,im_id,obj_id,score,R,t,time``;
 R row-major, t in mm, time = seconds of that image, the same for all its rows).
+
+:func:`run_infer` is what ``sphpose infer`` calls: it checks every input (mode, device, K, output
+path, images) before loading the run or writing anything.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
 import torch
 
 from sphpose_cli.errors import InputError, SphposeError
+from sphpose_cli.utils.progress import Progress, or_null
 
 
 @dataclass
@@ -85,8 +90,9 @@ def load_run(run_dir: str | Path, device: str = "cpu", factory=None, checkpoint:
     except RuntimeError as exc:
         raise SphposeError(f"{path}: checkpoint does not fit the network of its config "
                            f"({str(exc).splitlines()[0][:120]})") from None
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise SphposeError("--device cuda: no CUDA GPU is available here (use --device cpu)")
+    from sphpose_cli.engine.distributed import check_device
+
+    check_device(device)
     dev = torch.device(device)
     model.to(dev).eval()
     if infer_cfg is not None:
@@ -99,12 +105,13 @@ def load_run(run_dir: str | Path, device: str = "cpu", factory=None, checkpoint:
 
 
 def predict_frames(model, dataset, device, oracle_masks: bool = False, use_depth: bool = True,
-                   progress: Callable[[int, int], None] | None = None) -> list[FramePrediction]:
+                   progress: Progress | None = None) -> list[FramePrediction]:
     """Run ``model.predict`` on every frame of a :class:`~sphpose_cli.data.loader.PoseDataset`.
 
     Args:
         dataset: frames to predict (not augmented). oracle_masks: pass the GT instances so the
             network uses GT masks. use_depth: False feeds ``depth=None`` (RGB-only path).
+        progress: one stage "infer" counting frames.
     Returns:
         one :class:`FramePrediction` per frame, in dataset order; ``seconds`` includes the
         network only (not the image reading).
@@ -113,6 +120,8 @@ def predict_frames(model, dataset, device, oracle_masks: bool = False, use_depth
 
     out = []
     model.eval()
+    progress = or_null(progress)
+    progress.start(len(dataset), "infer")
     for i in range(len(dataset)):
         b = collate([dataset[i]])
         rgb, K = b["rgb"].to(device), b["K"].to(device)
@@ -126,8 +135,7 @@ def predict_frames(model, dataset, device, oracle_masks: bool = False, use_depth
         if device.type == "cuda":
             torch.cuda.synchronize()
         out.append(FramePrediction(b["frame"][0], list(dets), time.perf_counter() - t0))
-        if progress is not None:
-            progress(i + 1, len(dataset))
+        progress.advance(1)
     return out
 
 
@@ -187,13 +195,22 @@ def score_predictions(ds, frames, preds: Sequence[FramePrediction], out_dir: Pat
 
 
 def parse_K(text: str) -> np.ndarray:
-    """``"fx,fy,cx,cy"`` → K (3, 3) float64; anything else is a SphposeError."""
+    """``"fx,fy,cx,cy"`` (pixels) → K (3, 3) float64.
+
+    Raises:
+        SphposeError: not four numbers, a value that is not finite (nan, inf), or a focal length
+            that is not positive (a degenerate camera).
+    """
     try:
         vals = [float(x) for x in text.split(",")]
     except ValueError:
         vals = []
-    if len(vals) != 4 or vals[0] <= 0 or vals[1] <= 0:
-        raise SphposeError(f"--K must be fx,fy,cx,cy with positive focal lengths, got {text!r}")
+    if len(vals) != 4:
+        raise SphposeError(f"--K must be four numbers fx,fy,cx,cy (pixels), got {text!r}")
+    if not all(math.isfinite(v) for v in vals):
+        raise SphposeError(f"--K must hold finite numbers, got {text!r}")
+    if vals[0] <= 0 or vals[1] <= 0:
+        raise SphposeError(f"--K must have positive focal lengths fx, fy, got {text!r}")
     fx, fy, cx, cy = vals
     return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
 
@@ -214,12 +231,17 @@ def read_depth_png(path: Path, depth_scale_mm: float, wh: tuple[int, int]) -> np
     """A 16-bit depth PNG in metres (H, W) float32; wrong type or size is an InputError."""
     from sphpose_cli.data.images import depth_to_metres, read_u16
 
+    check_depth_scale(depth_scale_mm)
     raw = read_u16(path)
     if (raw.shape[1], raw.shape[0]) != tuple(wh):
         raise InputError(path, f"depth is {raw.shape[1]}x{raw.shape[0]}, the RGB image is {wh[0]}x{wh[1]}")
-    if depth_scale_mm <= 0:
-        raise SphposeError(f"--depth-scale must be > 0 (mm per depth unit), got {depth_scale_mm}")
     return depth_to_metres(raw, depth_scale_mm)
+
+
+def check_depth_scale(depth_scale_mm: float) -> None:
+    """``--depth-scale`` (mm per raw depth unit) must be a finite number > 0."""
+    if not (math.isfinite(depth_scale_mm) and depth_scale_mm > 0):
+        raise SphposeError(f"--depth-scale must be a finite number > 0 (mm per depth unit), got {depth_scale_mm}")
 
 
 def detections_json(dets, meta) -> list[dict]:
@@ -276,7 +298,7 @@ def run_meshes(run: LoadedRun) -> dict | None:
 
 
 def infer_split(run: LoadedRun, data: Path, split: str, out_csv: Path, oracle_masks: bool = False,
-                progress: Callable[[int, int], None] | None = None) -> dict:
+                progress: Progress | None = None) -> dict:
     """Predict every frame of a split into a BOP CSV; returns {frames, rows, mean_s}."""
     from sphpose_cli.data.bop import BopDataset
     from sphpose_cli.data.loader import PoseDataset, split_frames
@@ -295,3 +317,59 @@ def infer_split(run: LoadedRun, data: Path, split: str, out_csv: Path, oracle_ma
     rows = write_predictions_csv(out_csv, preds)
     return {"frames": len(preds), "rows": rows, "mean_s": float(np.mean([p.seconds for p in preds]))}
 
+
+
+@dataclass
+class InferResult:
+    """What :func:`run_infer` did: ``mode`` "frame" (``poses``: the poses.json entries, ``use_depth``)
+    or "split" (``frames``, ``rows`` of the CSV, ``mean_s`` network seconds per frame)."""
+
+    mode: str
+    out: Path
+    poses: list = field(default_factory=list)
+    use_depth: bool = False
+    frames: int = 0
+    rows: int = 0
+    mean_s: float = 0.0
+
+
+def run_infer(run_dir: str | Path, out: str | Path, rgb: str | Path | None = None, K: str | np.ndarray | None = None,
+              depth: str | Path | None = None, depth_scale_mm: float = 1.0, data: str | Path | None = None,
+              split: str = "test", oracle_masks: bool = False, device: str = "cpu",
+              overrides: Sequence[str] = (), progress: Progress | None = None) -> InferResult:
+    """``sphpose infer``: one frame (``rgb`` + ``K`` [+ ``depth``]) → ``out/{poses.json, overlay.png}``,
+    or a split of ``data`` → the BOP CSV ``out``.
+
+    Args:
+        K: "fx,fy,cx,cy" or (3, 3) pixels. depth_scale_mm: mm per raw unit of the depth PNG.
+        oracle_masks: use the GT masks (split mode); the same as ``--set model.oracle_masks=true``.
+        overrides: inference-time ``key=value`` (``config.INFERENCE_KEYS``).
+    Raises:
+        SphposeError / InputError: any bad input, before the run is loaded or anything is written.
+    """
+    from sphpose_cli.engine.distributed import check_device
+    from sphpose_cli.utils.atomic import check_output_dir, check_output_file, removed_on_error
+
+    if (rgb is None) == (data is None):
+        raise SphposeError("give either --rgb IMG --K fx,fy,cx,cy (one frame) or --data DIR [--split S] (a split)")
+    if rgb is not None and K is None:
+        raise SphposeError("--rgb needs --K fx,fy,cx,cy (the camera intrinsics of that image, pixels)")
+    check_device(device)
+    overrides = [*overrides, *(["model.oracle_masks=true"] if oracle_masks else [])]
+    if rgb is None:
+        check_output_file(out)
+        loaded = load_run(run_dir, device=device, overrides=overrides)
+        with removed_on_error(Path(out).parent):  # a folder made for the CSV goes when writing fails
+            res = infer_split(loaded, Path(data), split, Path(out), oracle_masks=oracle_masks, progress=progress)
+        return InferResult("split", Path(out), frames=res["frames"], rows=res["rows"], mean_s=res["mean_s"])
+    Kmat = parse_K(K) if isinstance(K, str) else np.asarray(K, np.float64)
+    check_output_dir(out)
+    for path, what in ((rgb, "colour image"), (depth, "depth image")):
+        if path is not None and not Path(path).is_file():
+            raise InputError(path, f"{what} not found" if not Path(path).exists() else f"{what} is not a file")
+    if depth is not None:
+        check_depth_scale(depth_scale_mm)
+    loaded = load_run(run_dir, device=device, overrides=overrides)
+    poses = infer_frame(loaded, Path(rgb), Kmat, Path(out), depth_path=None if depth is None else Path(depth),
+                        depth_scale_mm=depth_scale_mm)
+    return InferResult("frame", Path(out), poses=poses, use_depth=depth is not None)

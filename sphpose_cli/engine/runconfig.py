@@ -43,8 +43,19 @@ def default_factory() -> Factory:
     from sphpose_cli.model import network as N
 
     def make_meta(ds, cfg):
-        return M.DatasetMeta.from_dataset(ds, ds.models_dir / "sphpose_keypoints.json",
-                                          num_keypoints=int(cfg.graph.num_keypoints))
+        # The dataset is only read: keypoints come from its models/sphpose_keypoints.json when it
+        # has one with this K, else they are computed (seeded, the same every time); the file
+        # from_dataset writes lands in a temporary folder (train keeps a copy in the run folder).
+        import shutil
+        import tempfile
+
+        from sphpose_cli.model.graph.keypoints import KEYPOINTS_FILE
+
+        with tempfile.TemporaryDirectory(prefix="sphpose_kp.") as tmp:
+            path = Path(tmp) / KEYPOINTS_FILE
+            if (ds.models_dir / KEYPOINTS_FILE).is_file():
+                shutil.copyfile(ds.models_dir / KEYPOINTS_FILE, path)
+            return M.DatasetMeta.from_dataset(ds, path, num_keypoints=int(cfg.graph.num_keypoints))
 
     return Factory(C.load_config, C.config_to_dict, C.config_from_dict, C.config_hash, make_meta,
                    M.DatasetMeta.from_dict, N.build_model)

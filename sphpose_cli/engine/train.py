@@ -1,11 +1,14 @@
 """`sphpose train`: the training loop (single process or DDP), checkpoints, resume, validation.
 
 :func:`run_train` is the library entry point; the CLI (``cli/train_cmd.py``) parses options into
-:class:`TrainOptions` and shows progress from the events passed to ``callback``::
+:class:`TrainOptions` and passes a :class:`~sphpose_cli.utils.progress.Progress` (only rank 0
+reports): one stage "train" of ``total_steps`` (started at the resumed step), one ``advance`` per
+step ("epoch E loss L N img/s"), one ``message`` per epoch (mean loss, validation AUCs). The
+records themselves go to ``metrics.jsonl`` (:mod:`sphpose_cli.engine.logging`).
 
-    {"event": "start", "total_steps", "global_step", "epochs", "steps_per_epoch", "world_size"}
-    {"event": "step", "epoch", "global_step", "loss", "loss_*", "lr", "images_per_s"}
-    {"event": "epoch", "epoch", "global_step", "loss", "val_add_s_auc", "val_adds_auc"}
+Nothing is written before every input is checked (device, output path, dataset, config, resume
+compatibility, workers, scheduler); a run folder that this call created is removed again when
+the run fails before its first checkpoint. The dataset folder is only read.
 
 Bit-for-bit resume: the data order and augmentations are functions of (seed, epoch, index)
 (:class:`~sphpose_cli.data.loader.EpochSampler`); the model's randomness comes from the global
@@ -22,7 +25,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
 import torch
@@ -37,7 +40,8 @@ from sphpose_cli.engine.runconfig import (RESUMABLE_KEYS, Factory, batch_size_of
                                           workers_of)
 from sphpose_cli.engine.validate import train_val_frames, validate
 from sphpose_cli.errors import SphposeError
-from sphpose_cli.utils.atomic import write_json
+from sphpose_cli.utils.atomic import check_output_dir, removed_on_error, write_json
+from sphpose_cli.utils.progress import NO_PROGRESS, Progress, or_null
 
 
 @dataclass
@@ -47,7 +51,7 @@ class TrainOptions:
 
     data: Path
     out: Path
-    profile: str = "mini"
+    profile: str | None = None  # None: the --config file's profile, else mini
     config_file: Path | None = None
     overrides: Sequence[str] = ()
     epochs: int | None = None
@@ -69,6 +73,8 @@ class TrainResult:
     run_dir: Path
     best_metric: float | None = None
     history: list = field(default_factory=list)
+    world_size: int = 1
+    is_main: bool = True  # rank 0 (the process that reports and writes)
 
 
 def lr_factor(step: int, total: int, warmup: int, schedule: str = "cosine") -> float:
@@ -129,24 +135,27 @@ def _to_device(batch: dict, device: torch.device) -> dict:
     return out
 
 
-def run_train(opts: TrainOptions, callback: Callable[[dict], None] | None = None,
-              factory: Factory | None = None) -> TrainResult:
-    """Train a model into ``opts.out`` (see the module docstring for files and events)."""
+def run_train(opts: TrainOptions, progress: Progress | None = None, factory: Factory | None = None) -> TrainResult:
+    """Train a model into ``opts.out`` (see the module docstring for files and progress).
+
+    Raises:
+        SphposeError: any bad input, before anything is written.
+    """
+    D.check_device(opts.device)
+    check_output_dir(opts.out)
     fx = factory or default_factory()
     info = D.init_distributed(opts.device)
     try:
-        return _Trainer(opts, fx, info, callback or (lambda ev: None)).run()
+        return _Trainer(opts, fx, info, or_null(progress) if info.is_main else NO_PROGRESS).run()
     finally:
         D.shutdown(info)
 
 
 class _Trainer:
-    def __init__(self, opts: TrainOptions, fx: Factory, info: D.DistInfo, callback):
-        self.opts, self.fx, self.info, self.cb = opts, fx, info, callback
+    def __init__(self, opts: TrainOptions, fx: Factory, info: D.DistInfo, progress: Progress):
+        self.opts, self.fx, self.info, self.progress = opts, fx, info, progress
         self.out = Path(opts.out)
         self.ckpt_dir = self.out / "checkpoints"
-        if opts.device.startswith("cuda") and not torch.cuda.is_available():
-            raise SphposeError("--device cuda: no CUDA GPU is available here (use --device cpu)")
         self.device = D.device_for(opts.device, info)
 
     # ---- setup
@@ -193,6 +202,7 @@ class _Trainer:
         self.train_set = PoseDataset(self.ds, [], self.meta, cfg, train=True, frames=train_frames)
         self.sampler = EpochSampler(len(self.train_set), seed, True, info.rank, info.world_size)
         self.bs = batch_size_of(cfg)
+        self.workers = workers_of(cfg, self.opts.workers)
         self.steps_per_epoch = math.ceil(self.sampler.per_rank() / self.bs)
         self.epochs = int(cfg.train.epochs)
         total = self.epochs * self.steps_per_epoch
@@ -239,6 +249,10 @@ class _Trainer:
         d.update(world_size=self.info.world_size, config_hash=self.fx.config_hash(self.cfg),
                  sphpose_version=__version__)
         write_json(self.out / "config.json", d)
+        if getattr(self.meta, "keypoints", None):  # derived from the dataset: kept with the run
+            from sphpose_cli.model.graph.keypoints import KEYPOINTS_FILE, save_keypoints
+
+            save_keypoints(self.out / KEYPOINTS_FILE, self.meta.keypoints)
         write_json(self.out / "run.json", {
             "data": str(Path(self.opts.data).resolve()), "device": self.opts.device,
             "world_size": self.info.world_size, "dataset": dataset_signature(self.ds),
@@ -268,19 +282,19 @@ class _Trainer:
     # ---- the loop
     def run(self) -> TrainResult:
         ck = self._setup()
-        self._build(ck)
-        self._write_config()
-        self.cb({"event": "start", "total_steps": self.total,
-                 "global_step": self.global_step, "epochs": self.epochs,
-                 "steps_per_epoch": self.steps_per_epoch, "world_size": self.info.world_size})
+        self._build(ck)  # every input is checked by now: the run folder may be created
         status = "finished"
-        with _StopFlag() as flag:
-            while self.epoch < self.epochs and self.global_step < self.total:
-                status = self._epoch(flag)
-                if status != "epoch_done":
-                    break
-                status = "finished"
-        return TrainResult(status, self.global_step, self.epoch, self.out, self.best)
+        with removed_on_error(self.out, keep=(self.ckpt_dir / "latest.pt").is_file, enabled=self.info.is_main):
+            self._write_config()
+            self.progress.start(self.total, "train", done=self.global_step)
+            with _StopFlag() as flag:
+                while self.epoch < self.epochs and self.global_step < self.total:
+                    status = self._epoch(flag)
+                    if status != "epoch_done":
+                        break
+                    status = "finished"
+        return TrainResult(status, self.global_step, self.epoch, self.out, self.best,
+                           world_size=self.info.world_size, is_main=self.info.is_main)
 
     def _should_stop(self, flag: _StopFlag) -> bool:
         stop = flag.set or (self.opts.stop_after_steps is not None
@@ -294,7 +308,7 @@ class _Trainer:
     def _epoch(self, flag: _StopFlag) -> str:
         e, k0 = self.epoch, self.epoch_step
         self.sampler.set_epoch(e, skip=k0 * self.bs)
-        loader = make_loader(self.train_set, self.sampler, self.bs, workers_of(self.cfg, self.opts.workers))
+        loader = make_loader(self.train_set, self.sampler, self.bs, self.workers)
         self.ddp.train()
         if k0 == 0:
             self.sums, self.count = {}, 0
@@ -352,7 +366,7 @@ class _Trainer:
             if self.global_step % log_every == 0 or k == self.steps_per_epoch or budget_done:
                 self.log.write(ev)
             try:
-                self.cb(ev)
+                self.progress.advance(1, status=f"epoch {e + 1} loss {ev['loss']:.4f} {ev['images_per_s']:.1f} img/s")
             except KeyboardInterrupt:
                 self._save(e, k, self.global_step)
                 self.epoch, self.epoch_step = e, k
@@ -386,5 +400,9 @@ class _Trainer:
         self._save(e + 1, 0, self.global_step, best=is_best or (self.best is None and last))
         if self.info.is_main:
             plot_loss_curve(self.log.path, self.out / "loss_curve.png")
-        self.cb(ev)
+        val = ""
+        if ev.get("val_add_s_auc") is not None:
+            val = f"  val ADD-S AUC {ev['val_adds_auc']:.1f}  ADD(-S) AUC {ev['val_add_s_auc']:.1f}"
+            val += "  (best)" if is_best else ""
+        self.progress.message(f"epoch {ev['epoch']}: loss {ev.get('loss', float('nan')):.4f}{val}")
         return "epoch_done"

@@ -12,7 +12,11 @@ from sphpose_cli.data.loader import (EpochSampler, PoseDataset, collate, jitter_
                                      noisy_depth)
 from sphpose_cli.errors import InputError, SphposeError
 
-from .conftest import H, K_TOY, W, ToyMeta
+from tests.toy_bop import BOXES, K_TOY
+
+from .conftest import ToyMeta
+
+W, H = BOXES.size
 
 
 @pytest.fixture

@@ -7,13 +7,15 @@ import numpy as np
 from sphpose_cli.data.ply import PlyData
 from sphpose_cli.engine.overlay import draw_overlay, silhouette
 
-from .conftest import Detection, ToyMeta, _box
+from tests.toy_bop import box_mesh
+
+from .conftest import Detection, ToyMeta
 
 K = np.array([[100.0, 0, 50], [0, 100.0, 40], [0, 0, 1]])
 
 
 def test_cube_silhouette_is_its_front_face():
-    v, f = _box(0.1, 0.1, 0.1)
+    v, f = box_mesh(0.1, 0.1, 0.1)
     m = silhouette(v, np.eye(3), np.array([0, 0, 1.0]), K, (80, 100), f)
     # front face at z = 0.95: half-width 100 * 0.05 / 0.95 = 5.26 px around (50, 40)
     rows, cols = np.nonzero(m)
@@ -25,7 +27,7 @@ def test_cube_silhouette_is_its_front_face():
 
 
 def test_overlay_draws_only_around_the_object():
-    v, f = _box(0.1, 0.1, 0.1)
+    v, f = box_mesh(0.1, 0.1, 0.1)
     meta = ToyMeta([7], ["cube"], [False], {7: v.astype(np.float32)}, {7: 0.17}, (100, 80))
     rgb = np.full((80, 100, 3), 128, np.uint8)
     det = Detection(7, 1.0, np.eye(3), np.array([0, 0, 1.0]), np.eye(3), None)

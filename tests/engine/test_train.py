@@ -11,7 +11,7 @@ from sphpose_cli.engine.checkpoint import load_checkpoint
 from sphpose_cli.engine.logging import read_metrics
 from sphpose_cli.engine.train import TrainOptions, lr_factor, run_train
 from sphpose_cli.errors import SphposeError
-
+from tests.progress_log import ProgressLog
 from tests.toy_bop import make_toy_bop
 
 SET = ["train.batch_size=3", "train.log_every=1", "train.warmup_steps=2"]
@@ -43,8 +43,8 @@ def test_lr_factor_warmup_and_cosine():
 
 
 def test_outputs_of_a_run(toy_data, tmp_path, factory):
-    events = []
-    res = run_train(_opts(toy_data, tmp_path / "run"), events.append, factory)
+    log = ProgressLog()
+    res = run_train(_opts(toy_data, tmp_path / "run"), log, factory)
     run = tmp_path / "run"
     assert res.status == "finished" and res.epoch == 3
     cfg = json.loads((run / "config.json").read_text())
@@ -63,7 +63,10 @@ def test_outputs_of_a_run(toy_data, tmp_path, factory):
     ck = load_checkpoint(run / "checkpoints" / "latest.pt")
     assert (ck["epoch"], ck["epoch_step"], ck["global_step"]) == (3, 0, 9)
     assert (run / "checkpoints" / "best.pt").is_file()
-    assert [e["event"] for e in events][:2] == ["start", "step"] and events[0]["total_steps"] == 9
+    # progress: one stage of 9 steps, one advance per step, one message per epoch
+    assert log.of("start") == [("start", 9, "train", 0)] and log.done_per_stage() == {"train": 9}
+    assert [c[1] for c in log.of("message")] == [f"epoch {e}: loss {r['loss']:.4f}" for e, r in zip((1, 2, 3), epochs)]
+    assert log.of("advance")[0][2].startswith("epoch 1 loss ")
     # the learning rate followed the schedule: warm-up 2 steps then cosine down to 5 %
     from sphpose_cli.config import load_config
 
@@ -75,17 +78,19 @@ def test_outputs_of_a_run(toy_data, tmp_path, factory):
 def test_resume_is_bit_for_bit(toy_data, tmp_path, factory, kill_at):
     run_train(_opts(toy_data, tmp_path / "straight"), None, factory)
 
-    def killer(ev):
-        if ev["event"] == "step" and ev["global_step"] == kill_at:
+    def killer(steps):
+        if steps == kill_at:
             raise KeyboardInterrupt
 
-    res = run_train(_opts(toy_data, tmp_path / "killed"), killer, factory)
+    res = run_train(_opts(toy_data, tmp_path / "killed"), ProgressLog(killer), factory)
     assert res.status == "interrupted" and res.global_step == kill_at
     ck = load_checkpoint(tmp_path / "killed" / "checkpoints" / "latest.pt")
     assert ck["global_step"] == kill_at and ck["epoch_step"] == (kill_at - 1) % 3 + 1  # epoch end not yet run
     assert not _same(ck["model"], _weights(tmp_path / "straight"))
-    res = run_train(_opts(toy_data, tmp_path / "killed", resume=True), None, factory)
+    log = ProgressLog()
+    res = run_train(_opts(toy_data, tmp_path / "killed", resume=True), log, factory)
     assert res.status == "finished" and res.global_step == 9
+    assert log.of("start") == [("start", 9, "train", kill_at)] and log.done_per_stage() == {"train": 9}
     assert _same(_weights(tmp_path / "straight"), _weights(tmp_path / "killed"))
     a = load_checkpoint(tmp_path / "straight" / "checkpoints" / "latest.pt")
     b = load_checkpoint(tmp_path / "killed" / "checkpoints" / "latest.pt")
@@ -102,11 +107,11 @@ def test_max_steps_cuts_the_last_epoch_and_spans_the_schedule(toy_data, tmp_path
     marked last (validated, checkpointed), the cosine schedule spanning 5 steps not 9."""
     from sphpose_cli.config import load_config
 
-    events = []
+    log = ProgressLog()
     over = SET + ["train.max_steps=5"]
-    res = run_train(_opts(toy_data, tmp_path / "r", overrides=over), events.append, factory)
+    res = run_train(_opts(toy_data, tmp_path / "r", overrides=over), log, factory)
     assert res.status == "finished" and res.global_step == 5 and res.epoch == 2
-    assert events[0]["total_steps"] == 5
+    assert log.of("start") == [("start", 5, "train", 0)]
     recs = read_metrics(tmp_path / "r" / "metrics.jsonl")
     steps = [r for r in recs if r["event"] == "step"]
     assert [r["global_step"] for r in steps] == [1, 2, 3, 4, 5]
@@ -177,10 +182,10 @@ def test_resume_is_bit_for_bit_on_the_real_network(toy_data, tmp_path):
     kw = dict(epochs=2, overrides=["train.batch_size=4", "train.log_every=1"])
     run_train(_opts(toy_data, tmp_path / "straight", **kw))
 
-    def killer(ev):
-        if ev["event"] == "step" and ev["global_step"] == 3:
+    def killer(steps):
+        if steps == 3:
             raise KeyboardInterrupt
 
-    assert run_train(_opts(toy_data, tmp_path / "killed", **kw), killer).status == "interrupted"
+    assert run_train(_opts(toy_data, tmp_path / "killed", **kw), ProgressLog(killer)).status == "interrupted"
     run_train(_opts(toy_data, tmp_path / "killed", resume=True, **kw))
     assert _same(_weights(tmp_path / "straight"), _weights(tmp_path / "killed"))

@@ -13,6 +13,7 @@ from sphpose_cli.data.bop import BopDataset, gt_info_from_masks
 from sphpose_cli.data.images import read_mask, read_u16
 from sphpose_cli.data.synthetic.prepare import prepare_synthetic
 from sphpose_cli.errors import InputError, SphposeError
+from tests.progress_log import ProgressLog
 
 ANNOT = ("scene_gt.json", "scene_camera.json", "scene_gt_info.json")
 
@@ -116,11 +117,10 @@ def test_resume_after_kill_and_no_redo(tiny_dataset, tmp_path):
     (out / "test" / ".000002.abc.tmp").mkdir()
     (out / "test" / ".000002.abc.tmp" / "junk").write_text("x")
     before = (out / "train_pbr/000001/scene_gt.json").stat().st_mtime_ns
-    seen = []
-    s = prepare_synthetic(out, "mini", seed=7, limit_frames=3, limit_scenes=2, noise=False,
-                          progress=lambda d, t: seen.append((d, t)))
+    log = ProgressLog()
+    s = prepare_synthetic(out, "mini", seed=7, limit_frames=3, limit_scenes=2, noise=False, progress=log)
     assert s["rendered_frames"] == 3 and s["status"] == "resumed"
-    assert seen[0] == (9, 12) and seen[-1] == (12, 12)
+    assert log.of("start") == [("start", 12, "render", 9)] and log.done_per_stage() == {"render": 12}
     assert (out / "train_pbr/000001/scene_gt.json").stat().st_mtime_ns == before
     assert not list((out / "test").glob(".*"))
     assert _annotations(out) == _annotations(tiny_dataset)
