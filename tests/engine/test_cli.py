@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 from typer.testing import CliRunner
 
 import sphpose_cli.engine.runconfig as runconfig
@@ -14,9 +15,12 @@ from sphpose_cli.cli.main import app
 from sphpose_cli.data.images import write_rgb
 from sphpose_cli.eval.predictions import read_bop_csv
 
+from sphpose_cli.data.images import read_u16
+from sphpose_cli.engine.runconfig import Factory
+from sphpose_cli.model.network import Detection
 from tests.toy_bop import make_toy_bop
 
-from .conftest import toy_factory
+from .conftest import ToyPoseNet, toy_factory
 
 runner = CliRunner()
 
@@ -35,6 +39,52 @@ def trained(toy_data, tmp_path, toy_engine):
     assert r.exit_code == 0, r.output
     assert "trained 4 steps (world_size 1)" in _out(r) and "best val ADD(-S) AUC" in _out(r)
     return run
+
+
+class ScriptedNet(ToyPoseNet):
+    """The trained stand-in's weights, but ``predict`` returns known detections that encode what
+    reached the network: per image one detection per object with R = rotation about z by
+    0.1·obj_id, t = (0.01·obj_id, mean of the non-zero depth in metres (-1 without depth), fx),
+    and score 0.75 when ``model.icp`` is on at predict time, else 0.25."""
+
+    def __init__(self, cfg, meta):
+        super().__init__(cfg, meta)
+        self.cfg = cfg  # as PoseNet keeps it (load_run replaces it by the --set config)
+
+    @torch.no_grad()
+    def predict(self, rgb, depth, K, gt_instances=None):
+        score = 0.75 if self.cfg.model.icp else 0.25
+        out = []
+        for b in range(rgb.shape[0]):
+            z = float(depth[b][depth[b] > 0].mean()) if depth is not None else -1.0
+            dets = []
+            for o in self.meta.obj_ids:
+                a = 0.1 * o
+                R = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+                dets.append(Detection(o, score, R, np.array([0.01 * o, z, float(K[b, 0, 0])]), np.eye(3),
+                                      np.zeros(rgb.shape[2:], bool)))
+            out.append(dets)
+        return out
+
+
+@pytest.fixture
+def scripted(monkeypatch):
+    """Inference builds :class:`ScriptedNet` from the run (the trained stand-in's weights)."""
+    def factory():
+        fx = toy_factory()
+        return Factory(fx.load_config, fx.config_to_dict, fx.config_from_dict, fx.config_hash, fx.make_meta,
+                       fx.meta_from_dict, ScriptedNet)
+
+    monkeypatch.setattr(runconfig, "default_factory", factory)
+
+
+def _rot_z(a):
+    return np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+
+
+def _mean_depth_m(path, scale_mm=0.1):
+    raw = read_u16(path)
+    return float(raw[raw > 0].astype(np.float64).mean() * scale_mm / 1000.0)
 
 
 def _out(r) -> str:
@@ -62,29 +112,42 @@ def test_train_then_infer_split(trained, toy_data, tmp_path):
     for p in preds:  # one time per image, shared by its rows
         times.setdefault(p.im_id, p.time_s)
         assert p.time_s == times[p.im_id] and p.time_s > 0
-    # predicted masks: a barely trained net may find nothing, but the CSV is valid and in the split
-    out2 = tmp_path / "preds_seg.csv"
+
+
+def test_infer_split_writes_what_the_network_returns(trained, toy_data, tmp_path, scripted):
+    out = tmp_path / "preds_seg.csv"
     r = runner.invoke(app, ["infer", "--run", str(trained), "--data", str(toy_data), "--split", "test",
-                            "--out", str(out2)])
+                            "--out", str(out)])
     assert r.exit_code == 0, r.output
-    assert out2.read_text().splitlines()[0] == "scene_id,im_id,obj_id,score,R,t,time"
-    assert all(p.scene_id == 0 and p.im_id in (0, 1, 2) for p in read_bop_csv(out2))
+    assert out.read_text().splitlines()[0] == "scene_id,im_id,obj_id,score,R,t,time"
+    rows = read_bop_csv(out)
+    # every test image (scene 0, images 0-2), every object, in order; t back in metres from the CSV's mm
+    assert [(p.scene_id, p.im_id, p.obj_id) for p in rows] == [(0, im, o) for im in (0, 1, 2) for o in (1, 2)]
+    for p in rows:
+        depth = toy_data / "test" / "000000" / "depth" / f"{p.im_id:06d}.png"
+        np.testing.assert_allclose(p.R_m2c, _rot_z(0.1 * p.obj_id), atol=1e-6)
+        np.testing.assert_allclose(p.t_m2c, [0.01 * p.obj_id, _mean_depth_m(depth), 60.0], rtol=1e-5)
+        assert p.score == 0.25  # model.icp is off in the run's config
 
 
-def test_infer_one_frame_rgbd_and_rgb_only(trained, toy_data, tmp_path):
+def test_infer_one_frame_rgbd_and_rgb_only(trained, toy_data, tmp_path, scripted):
     rgb = toy_data / "test" / "000000" / "rgb" / "000000.png"
     depth = toy_data / "test" / "000000" / "depth" / "000000.png"
-    for extra, name in (([ "--depth", str(depth), "--depth-scale", "0.1"], "d"), ([], "rgb")):
+    z = _mean_depth_m(depth)
+    for extra, name, z_seen in ((["--depth", str(depth), "--depth-scale", "0.1"], "d", z), ([], "rgb", -1.0)):
         out = tmp_path / name
-        r = runner.invoke(app, ["infer", "--run", str(trained), "--rgb", str(rgb), "--K", "60,60,32,24",
+        r = runner.invoke(app, ["infer", "--run", str(trained), "--rgb", str(rgb), "--K", "61,60,32,24",
                                 "--out", str(out), *extra])
         assert r.exit_code == 0, r.output
         poses = json.loads((out / "poses.json").read_text())
-        assert isinstance(poses, list) and (out / "overlay.png").stat().st_size > 100
+        assert (out / "overlay.png").stat().st_size > 100
+        assert [(p["object"], p["obj_id"]) for p in poses] == [("box1", 1), ("box2", 2)]
         for p in poses:
             assert set(p) == {"object", "obj_id", "R_m2c", "t_m2c", "score", "R_coarse"}
-            assert np.asarray(p["R_m2c"]).shape == (3, 3) and len(p["t_m2c"]) == 3
-            assert p["object"] == f"box{p['obj_id']}"
+            np.testing.assert_allclose(p["R_m2c"], _rot_z(0.1 * p["obj_id"]), atol=1e-12)
+            # depth in metres (raw x 0.1 mm) reached the network, or None on the RGB-only path; K's fx too
+            np.testing.assert_allclose(p["t_m2c"], [0.01 * p["obj_id"], z_seen, 61.0], rtol=1e-5)
+        assert not [q.name for q in out.iterdir() if q.name.startswith(".")]  # no staging left
 
 
 def test_bad_inputs_one_line(trained, toy_data, tmp_path):
@@ -143,12 +206,12 @@ def test_interrupt_then_resume_via_cli(toy_data, tmp_path, toy_engine):
     assert r.exit_code == 0 and "trained 4 steps" in _out(r), r.output
 
 
-def test_infer_set_takes_inference_keys_only(trained, toy_data, tmp_path):
+def test_infer_set_takes_inference_keys_only(trained, toy_data, tmp_path, scripted):
     out = tmp_path / "p.csv"
     base = ["infer", "--run", str(trained), "--data", str(toy_data), "--out", str(out), "--oracle-masks"]
     r = runner.invoke(app, base + ["--set", "model.icp=true", "--set", "graph.vote_cap=50"])
     assert r.exit_code == 0, r.output
-    assert len(read_bop_csv(out)) == 6
+    assert [p.score for p in read_bop_csv(out)] == [0.75] * 6  # the network saw model.icp = true
     out.unlink()
     text = _err(runner.invoke(app, base + ["--set", "sphere.grid=60"]))
     assert "--set sphere.grid: not an inference-time key" in text
