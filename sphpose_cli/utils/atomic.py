@@ -62,20 +62,28 @@ def _remove_stale(folder: Path, pattern: re.Pattern, legacy: re.Pattern | None =
                     pass
 
 
-def _disk_full(path: Path, exc: BaseException) -> BaseException:
-    """``exc``, or an ``OSError(ENOSPC)`` naming ``path`` when its file system is (nearly) full."""
-    if isinstance(exc, (SphposeError, KeyboardInterrupt)) or getattr(exc, "errno", None) == errno.ENOSPC:
-        return exc
-    folder = path if path.is_dir() else path.parent
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent
+@contextmanager
+def _disk_full_named(path: Path) -> Iterator[None]:
+    """Re-raise a failure of the block as ``OSError(ENOSPC)`` naming ``path`` when its file system
+    is (nearly) full: the writing library's own error (torch.save's ``RuntimeError``, a False
+    from cv2.imwrite) would not say so."""
     try:
-        free = shutil.disk_usage(folder).free
-    except OSError:
-        return exc
-    if free >= DISK_FULL_BYTES:
-        return exc
-    return OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+        yield
+    except (SphposeError, KeyboardInterrupt):
+        raise
+    except BaseException as exc:
+        if getattr(exc, "errno", None) == errno.ENOSPC:
+            raise
+        folder = path
+        while not folder.exists() and folder != folder.parent:
+            folder = folder.parent
+        try:
+            free = shutil.disk_usage(folder).free
+        except OSError:
+            raise exc from None
+        if free >= DISK_FULL_BYTES:
+            raise
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path)) from exc
 
 
 def _mkdirs(path: Path) -> None:
@@ -165,15 +173,11 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     os.close(fd)
     tmp_path = Path(tmp)
     try:
-        yield tmp_path
-        if tmp_path.exists():  # mkstemp makes 0600 files; give the usual umask-based mode
-            os.chmod(tmp_path, 0o666 & ~_UMASK)
-        os.replace(tmp_path, path)
-    except BaseException as exc:
-        err = _disk_full(path, exc)
-        if err is not exc:
-            raise err from exc
-        raise
+        with _disk_full_named(path):
+            yield tmp_path
+            if tmp_path.exists():  # mkstemp makes 0600 files; give the usual umask-based mode
+                os.chmod(tmp_path, 0o666 & ~_UMASK)
+            os.replace(tmp_path, path)
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
@@ -223,7 +227,8 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     _remove_stale(path.parent, re.compile(rf"^\.{re.escape(path.name)}\.(\d+)\.[^.]+\.tmp$"))
     tmp = _mkdtemp(f".{path.name}.", ".tmp", path.parent)
     try:
-        yield tmp
+        with _disk_full_named(path):
+            yield tmp
         if path.exists():
             old = path.with_name(f".{path.name}.old")
             if old.exists():
@@ -253,17 +258,13 @@ def staged_into(out_dir: str | Path) -> Iterator[Path]:
         _remove_stale(out_dir, re.compile(r"^\.stage\.(\d+)\.[^.]+$"), legacy=re.compile(r"^\.stage\.[^.]+$"))
         stage = _mkdtemp(".stage.", "", out_dir)
         try:
-            yield stage
-            for entry in sorted(stage.iterdir()):
-                dest = out_dir / entry.name
-                if dest.is_dir() and not dest.is_symlink():
-                    shutil.rmtree(dest)
-                os.replace(entry, dest)
-        except BaseException as exc:
-            err = _disk_full(out_dir, exc)
-            if err is not exc:
-                raise err from exc
-            raise
+            with _disk_full_named(out_dir):
+                yield stage
+                for entry in sorted(stage.iterdir()):
+                    dest = out_dir / entry.name
+                    if dest.is_dir() and not dest.is_symlink():
+                        shutil.rmtree(dest)
+                    os.replace(entry, dest)
         finally:
             if stage.exists():
                 shutil.rmtree(stage)

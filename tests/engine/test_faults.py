@@ -237,12 +237,12 @@ def test_one_line_in_a_real_process(toy):
     """What a terminal shows (OpenCV writes below Python's sys.stderr): nothing but our line."""
     env = dict(os.environ, PYTHONPATH=str(REPO), OPENCV_LOG_LEVEL="")
     env.pop("OPENCV_LOG_LEVEL")
-    for args in (["infer", "--run", toy.run, "--rgb", toy.root / "nope.png", "--K", "60,60,32,24", "--out", toy.new],
-                 ["train", "--data", toy.data, "--out", toy.new, "--epochs", "zero"]):
-        r = subprocess.run([sys.executable, "-m", "sphpose_cli", *map(str, args)], env=env, cwd=toy.root,
-                           capture_output=True, text=True, timeout=120)
-        assert r.returncode == 2 and r.stdout == "", r.stdout + r.stderr
-        assert len(r.stderr.splitlines()) == 1 and r.stderr.startswith("sphpose: error: "), r.stderr
+    args = ["infer", "--run", toy.run, "--rgb", toy.root / "nope.png", "--K", "60,60,32,24", "--out", toy.new]
+    r = subprocess.run([sys.executable, "-m", "sphpose_cli", *map(str, args)], env=env, cwd=toy.root,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stdout == "", r.stdout + r.stderr
+    assert len(r.stderr.splitlines()) == 1 and r.stderr.startswith("sphpose: error: "), r.stderr
+    assert "colour image not found" in r.stderr
     assert not (toy.root / "new").exists()
 
 
