@@ -1,14 +1,10 @@
 """`sphpose train`: the training loop (single process or DDP), checkpoints, resume, validation.
 
-:func:`run_train` is the library entry point; the CLI (``cli/train_cmd.py``) parses options into
-:class:`TrainOptions` and passes a :class:`~sphpose_cli.utils.progress.Progress` (only rank 0
-reports): one stage "train" of ``total_steps`` (started at the resumed step), one ``advance`` per
-step ("epoch E loss L N img/s"), one ``message`` per epoch (mean loss, validation AUCs). The
-records themselves go to ``metrics.jsonl`` (:mod:`sphpose_cli.engine.logging`).
-
-Nothing is written before every input is checked (device, output path, dataset, config, resume
-compatibility, workers, scheduler); a run folder that this call created is removed again when
-the run fails before its first checkpoint. The dataset folder is only read.
+:func:`run_train` is the library entry point; the CLI parses options into :class:`TrainOptions`
+and passes a :class:`~sphpose_cli.utils.progress.Progress` (rank 0 reports): stage "train" of
+``total_steps`` from the resumed step, an ``advance`` per step, a ``message`` per epoch; the
+records go to ``metrics.jsonl``. Nothing is written before every input is checked; a run folder
+this call created is removed when the run fails before its first checkpoint; --data is only read.
 
 Bit-for-bit resume: the data order and augmentations are functions of (seed, epoch, index)
 (:class:`~sphpose_cli.data.loader.EpochSampler`); the model's randomness comes from the global
