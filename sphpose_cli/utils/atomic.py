@@ -73,7 +73,9 @@ def _disk_full_named(path: Path) -> Iterator[None]:
         raise
     except BaseException as exc:
         if getattr(exc, "errno", None) == errno.ENOSPC:
-            raise
+            if getattr(exc, "filename", None):
+                raise
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path)) from exc  # a write() names no file
         folder = path
         while not folder.exists() and folder != folder.parent:
             folder = folder.parent

@@ -32,7 +32,7 @@ from sphpose_cli.data.manifest import Manifest, ManifestObject
 from sphpose_cli.data.synthetic.backgrounds import BackgroundSource, list_backgrounds
 from sphpose_cli.data.synthetic.profiles import SyntheticProfile, get_profile
 from sphpose_cli.errors import InputError
-from sphpose_cli.utils.atomic import atomic_dir, write_json
+from sphpose_cli.utils.atomic import atomic_dir, removed_on_error, write_json
 from sphpose_cli.utils.progress import Progress, or_null
 
 GENERATOR = "sphpose-synthetic/1"
@@ -206,26 +206,31 @@ def prepare_synthetic(out: str | Path, profile: str = "mini", seed: int = 0, mod
         progress.start(total, "render", done=total)
         return {"out": str(out), "status": "already complete", "frames": _count(jobs), "rendered_frames": 0,
                 "seconds": time.time() - t0, "renderer": None}
-    # ---- models, camera, marker
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / MARKER, fp)
-    if not (out / "models" / "models_info.json").is_file():
-        from sphpose_cli.data.synthetic.writer import write_models
+    # ---- write; a folder this call made goes again if it fails before a scene is complete
+    def scene_done() -> bool:
+        return any((out / j.split / f"{j.scene_id:06d}" / "scene_gt_info.json").is_file() for j in jobs)
 
-        with atomic_dir(out / "models") as tmp:
-            write_models(tmp, meshes)
-    write_camera_json(out, prof.K, prof.width, prof.height, prof.depth_scale)
-    # ---- scenes
-    for split, _ in SPLITS:
-        for stale in (out / split).glob(".*.tmp") if (out / split).is_dir() else []:
-            shutil.rmtree(stale, ignore_errors=True)
-    todo = [j for j in jobs if not (out / j.split / f"{j.scene_id:06d}" / "scene_gt_info.json").is_file()]
-    done = total - sum(j.n_frames for j in todo)
-    progress.start(total, "render", done=done)
-    renderer_name = _run_jobs(out, todo, meshes, bg_files, prof, noise, backend, workers, progress)
-    # ---- finish: targets, manifest (last)
-    _write_test_targets(out, [j for j in jobs if j.split == "test"])
-    _write_manifest(out, meshes, prof, seed, jobs, models_dir)
+    with removed_on_error(out, keep=scene_done):
+        # ---- models, camera, marker
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(out / MARKER, fp)
+        if not (out / "models" / "models_info.json").is_file():
+            from sphpose_cli.data.synthetic.writer import write_models
+
+            with atomic_dir(out / "models") as tmp:
+                write_models(tmp, meshes)
+        write_camera_json(out, prof.K, prof.width, prof.height, prof.depth_scale)
+        # ---- scenes
+        for split, _ in SPLITS:
+            for stale in (out / split).glob(".*.tmp") if (out / split).is_dir() else []:
+                shutil.rmtree(stale, ignore_errors=True)
+        todo = [j for j in jobs if not (out / j.split / f"{j.scene_id:06d}" / "scene_gt_info.json").is_file()]
+        done = total - sum(j.n_frames for j in todo)
+        progress.start(total, "render", done=done)
+        renderer_name = _run_jobs(out, todo, meshes, bg_files, prof, noise, backend, workers, progress)
+        # ---- finish: targets, manifest (last)
+        _write_test_targets(out, [j for j in jobs if j.split == "test"])
+        _write_manifest(out, meshes, prof, seed, jobs, models_dir)
     return {"out": str(out), "status": "resumed" if resumed else "rendered", "frames": _count(jobs),
             "rendered_frames": sum(j.n_frames for j in todo), "seconds": time.time() - t0, "renderer": renderer_name}
 
