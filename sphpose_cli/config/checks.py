@@ -78,15 +78,16 @@ def sizes(key: str, values, length: int | None = None, low: int = 1) -> None:
 
 # torch.device strings this tool can run on: a device type, optionally ``:index``. Checked as
 # text only (no CUDA initialisation); whether the device exists is the engine's check.
-_DEVICE = re.compile(r"(cpu|cuda|mps|xpu)(:\d+)?")
+_DEVICE = re.compile(r"cpu|cuda(:\d+)?")
 
 
 def check_device(value: str, key: str = "--device") -> str:
-    """``value`` when it is ``cpu``, ``cuda``, ``cuda:N``, ``mps`` or ``xpu[:N]``, else raise.
+    """``value`` when it is ``cpu``, ``cuda`` or ``cuda:N``, else raise (the devices the engine
+    runs on; whether that GPU exists is ``engine.distributed.check_device``'s question).
 
     Raises:
-        SphposeError: ``--device must be cpu, cuda, cuda:N, mps or xpu, got 'tpu'``.
+        SphposeError: ``--device must be cpu, cuda or cuda:N, got 'tpu'``.
     """
     if not isinstance(value, str) or not _DEVICE.fullmatch(value):
-        raise SphposeError(f"{key} must be cpu, cuda, cuda:N, mps or xpu, got {value!r}")
+        raise SphposeError(f"{key} must be cpu, cuda or cuda:N, got {value!r}")
     return value

@@ -61,9 +61,9 @@ def test_an_old_checkpoint_config_differs_only_where_the_user_changed_it():
 @pytest.mark.parametrize("args, message", [
     (["--set", "train.lr=-1"], "config: train.lr must be > 0, got -1"),
     (["--set", "train.batch_size=0"], "config: train.batch_size must be >= 1, got 0"),
-    (["--epochs", "0"], "config: train.epochs must be >= 1, got 0"),
+    (["--epochs", "0"], "Invalid value for '--epochs'"),
     (["--set", "data.workers=-3"], "config: data.workers must be >= 0, got -3"),
-    (["--device", "tpu"], "--device must be cpu, cuda, cuda:N, mps or xpu, got 'tpu'"),
+    (["--device", "tpu"], "--device must be cpu, cuda or cuda:N, got 'tpu'"),
 ])
 def test_train_refuses_bad_values_before_writing(args, message, toy_data, tmp_path, monkeypatch):
     from typer.testing import CliRunner
@@ -87,5 +87,5 @@ def test_train_refuses_bad_values_before_writing(args, message, toy_data, tmp_pa
 def test_infer_checks_the_device_first(tmp_path):
     from sphpose_cli.engine.infer import load_run
 
-    with pytest.raises(SphposeError, match="--device must be cpu, cuda, cuda:N, mps or xpu, got 'tpu'"):
+    with pytest.raises(SphposeError, match="--device must be cpu, cuda or cuda:N, got 'tpu'"):
         load_run(tmp_path / "no_run", device="tpu")

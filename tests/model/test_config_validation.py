@@ -107,12 +107,12 @@ def test_direct_construction_is_checked_too():
     assert SphereConfig(so3_channels=[4, 1]).so3_channels == (4, 1)
 
 
-@pytest.mark.parametrize("device", ["cpu", "cuda", "cuda:0", "cuda:12", "mps", "xpu:1"])
+@pytest.mark.parametrize("device", ["cpu", "cuda", "cuda:0", "cuda:12"])
 def test_devices_torch_names(device):
     assert check_device(device) == device
 
 
-@pytest.mark.parametrize("device", ["tpu", "gpu", "cuda:", "cuda:x", "CPU", " cpu", "cuda:0:1", "", None])
+@pytest.mark.parametrize("device", ["tpu", "gpu", "mps", "xpu:1", "cuda:", "cuda:x", "CPU", " cpu", "cuda:0:1", "", None])
 def test_other_devices_are_refused_without_touching_torch(device):
-    with pytest.raises(SphposeError, match="--device must be cpu, cuda, cuda:N, mps or xpu, got "):
+    with pytest.raises(SphposeError, match="--device must be cpu, cuda or cuda:N, got "):
         check_device(device)
