@@ -295,9 +295,20 @@ class BopDataset:
         return d
 
     def scene_ids(self, split: str) -> list[int]:
+        """Scene ids of a split (numbered folders with ``scene_gt.json``).
+
+        A numbered folder without ``scene_gt.json`` beside ones with it is an :class:`InputError`
+        (its frames would silently drop out of training and of the evaluation's denominator);
+        a split where no scene has ground truth (hidden test GT) gives [].
+        """
         d = self.split_dir(split)
-        return sorted(int(p.name) for p in d.iterdir() if p.is_dir() and p.name.isdigit()
-                      and (p / "scene_gt.json").is_file())
+        scenes = sorted((p for p in d.iterdir() if p.is_dir() and p.name.isdigit()), key=lambda p: int(p.name))
+        have = [p for p in scenes if (p / "scene_gt.json").is_file()]
+        if have and len(have) != len(scenes):
+            miss = next(p for p in scenes if not (p / "scene_gt.json").is_file())
+            raise InputError(miss / "scene_gt.json", f"not found: scene {miss.name} of split {split!r} has no "
+                                                     "ground truth (other scenes have it)")
+        return [int(p.name) for p in have]
 
     def scene_dir(self, split: str, scene_id: int) -> Path:
         return self.split_dir(split) / _scene_dirname(scene_id)
@@ -337,6 +348,14 @@ class BopDataset:
             self._cache[key] = out
         return self._cache[key]
 
+    def camera(self, split: str, scene_id: int, im_id: int) -> CameraInfo:
+        """The camera of one image; an image missing from ``scene_camera.json`` is an InputError."""
+        cams = self.scene_camera(split, scene_id)
+        if im_id not in cams:
+            raise InputError(self.scene_dir(split, scene_id) / "scene_camera.json",
+                             f"no camera entry for image {im_id} (it is in scene_gt.json)")
+        return cams[im_id]
+
     def scene_gt_info(self, split: str, scene_id: int) -> dict[int, list[dict]]:
         """``scene_gt_info.json`` as {im_id: [dict]} (empty dict when the file is absent)."""
         path = self.scene_dir(split, scene_id) / "scene_gt_info.json"
@@ -371,7 +390,7 @@ class BopDataset:
         """Depth in metres (H, W) float32, 0 where invalid."""
         from sphpose_cli.data.images import depth_to_metres, read_u16
 
-        cam = self.scene_camera(split, scene_id)[im_id]
+        cam = self.camera(split, scene_id, im_id)
         return depth_to_metres(read_u16(self.depth_path(split, scene_id, im_id)), cam.depth_scale)
 
     def camera_json(self) -> dict:

@@ -19,9 +19,46 @@ def _cv2():
     return cv2
 
 
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+JPEG_MAGIC = b"\xff\xd8"
+
+
+def check_complete(path: str | Path, what: str = "image") -> None:
+    """Raise :class:`InputError` unless ``path`` is a file whose PNG/JPEG ends where it should.
+
+    Reads the first 8 and last 32 bytes only: a PNG must end with its ``IEND`` chunk, a JPEG with
+    the end-of-image marker ``FF D9`` (trailing zero padding allowed). Truncated files fail here,
+    before a decoder prints warnings and returns a partly grey image. Other formats pass.
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+            fh.seek(0, 2)
+            size = fh.tell()
+            fh.seek(max(size - 32, 0))
+            tail = fh.read()
+    except FileNotFoundError:
+        raise InputError(path, f"{what} not found") from None
+    except IsADirectoryError:
+        raise InputError(path, f"{what} is a folder, not a file") from None
+    except OSError as exc:
+        raise InputError(path, f"cannot read {what} ({exc.strerror})") from None
+    if head.startswith(PNG_MAGIC):
+        if b"IEND" not in tail:
+            raise InputError(path, f"truncated PNG {what} (no IEND chunk at the end)")
+    elif head.startswith(JPEG_MAGIC):
+        if not tail.rstrip(b"\x00").endswith(b"\xff\xd9"):
+            raise InputError(path, f"truncated JPEG {what} (no end-of-image marker)")
+
+
 def read_rgb(path: str | Path) -> np.ndarray:
-    """Read a colour image (PNG/JPEG; RGBA drops alpha, grey is repeated) as (H, W, 3) uint8 RGB."""
+    """Read a colour image (PNG/JPEG; RGBA drops alpha, grey is repeated) as (H, W, 3) uint8 RGB.
+
+    Missing, truncated (:func:`check_complete`) or undecodable files raise :class:`InputError`.
+    """
     cv2 = _cv2()
+    check_complete(path, "image")
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise InputError(path, "cannot read image (missing or not an image)")
@@ -46,9 +83,10 @@ def write_rgb(path: str | Path, rgb: np.ndarray, jpeg_quality: int = 95) -> None
 def read_u16(path: str | Path) -> np.ndarray:
     """Read a single-channel 16-bit PNG (depth) as (H, W) uint16; anything else is an InputError."""
     cv2 = _cv2()
+    check_complete(path, "depth image")
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
-        raise InputError(path, "cannot read depth image (missing or not an image)")
+        raise InputError(path, "cannot read depth image (not a PNG image)")
     if img.ndim != 2 or img.dtype != np.uint16:
         raise InputError(path, f"depth must be a single-channel 16-bit PNG, got {img.dtype} with shape {img.shape}")
     return img
@@ -66,6 +104,7 @@ def write_u16(path: str | Path, img: np.ndarray) -> None:
 def read_mask(path: str | Path) -> np.ndarray:
     """Read a mask PNG (1- or 3-channel, 0/255 or 0/1) as (H, W) bool (any channel-0 value > 0)."""
     cv2 = _cv2()
+    check_complete(path, "mask image")
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise InputError(path, "cannot read mask image")

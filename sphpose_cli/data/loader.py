@@ -18,6 +18,7 @@ steps ran before — which is what makes ``sphpose train --resume`` bit-for-bit.
 from __future__ import annotations
 
 import math
+import os
 import random
 from dataclasses import dataclass
 from typing import Iterator, Sequence
@@ -137,6 +138,7 @@ class PoseDataset(torch.utils.data.Dataset):
         self.image_size = tuple(int(x) for x in meta.image_size) if getattr(meta, "image_size", None) else None
         self.aug = augment_params(cfg)
         self.train = train
+        self.use_depth = bool(getattr(getattr(cfg, "model", None), "use_depth", True))
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -156,13 +158,18 @@ class PoseDataset(torch.utils.data.Dataset):
             raise InputError(rgb_path, f"image is {W}x{H} but the model expects "
                                        f"{self.image_size[0]}x{self.image_size[1]} (W x H)")
         dpath = ds.depth_path(split, scene, im)
-        depth = ds.read_depth_m(split, scene, im) if dpath.is_file() else np.zeros((H, W), np.float32)
+        if dpath.is_file():
+            depth = ds.read_depth_m(split, scene, im)
+        elif self.use_depth:
+            raise InputError(dpath, missing_what(dpath, "depth image"))
+        else:  # model.use_depth = false: the RGB-only path never reads depth
+            depth = np.zeros((H, W), np.float32)
         if depth.shape != (H, W):
             raise InputError(dpath, f"depth is {depth.shape[1]}x{depth.shape[0]}, rgb is {W}x{H}")
         if self.train:
             rgb = jitter_colour(rgb, self.aug.color_jitter, rng)
             depth = noisy_depth(depth, self.aug.depth_noise_m, rng)
-        K = ds.scene_camera(split, scene)[im].K
+        K = ds.camera(split, scene, im).K
         label, instances = self._ground_truth(split, scene, im, (H, W))
         return {"rgb": torch.from_numpy(np.ascontiguousarray(rgb.transpose(2, 0, 1))),
                 "depth": torch.from_numpy(depth[None].astype(np.float32)),
@@ -181,7 +188,9 @@ class PoseDataset(torch.utils.data.Dataset):
             if cls is None:
                 continue
             mpath = ds.mask_path(split, scene, im, gt_id, visib=True)
-            mask = read_mask(mpath) if mpath.is_file() else np.zeros(hw, dtype=bool)
+            if not mpath.is_file():
+                raise InputError(mpath, missing_what(mpath, "visible mask of gt " + str(gt_id)))
+            mask = read_mask(mpath)
             if mask.shape != hw:
                 raise InputError(mpath, f"mask is {mask.shape[1]}x{mask.shape[0]}, rgb is {hw[1]}x{hw[0]}")
             label[mask] = cls
@@ -202,8 +211,58 @@ class PoseDataset(torch.utils.data.Dataset):
         return label, kept
 
 
-def collate(items: list[dict]) -> dict:
-    """Stack items into the batch of the contract (tensors stacked, instances/frames as lists)."""
+def missing_what(path, what: str) -> str:
+    """The message for a missing per-frame file: says when its whole folder is missing."""
+    from pathlib import Path
+
+    folder = Path(path).parent
+    if not folder.is_dir():
+        return f"{what} not found: the scene has no {folder.name}/ folder"
+    return f"{what} not found"
+
+
+class LoadFailure:
+    """What a DataLoader worker returns instead of an item when loading raised a
+    :class:`SphposeError`: the message travels to the main process, which raises it there."""
+
+    def __init__(self, message: str):
+        self.message = message
+
+
+class _WorkerSafe(torch.utils.data.Dataset):
+    """Wraps a dataset for DataLoader workers: a :class:`SphposeError` becomes a :class:`LoadFailure`."""
+
+    def __init__(self, dataset):
+        self.dataset = dataset
+
+    def __len__(self) -> int:
+        return len(self.dataset)
+
+    def __getitem__(self, key):
+        try:
+            return self.dataset[key]
+        except SphposeError as exc:
+            return LoadFailure(str(exc))
+
+
+class CheckedLoader(torch.utils.data.DataLoader):
+    """A DataLoader whose iteration raises a worker's :class:`SphposeError` as the same one-line
+    error in the main process (not a worker traceback)."""
+
+    def __iter__(self):
+        for batch in super().__iter__():
+            if isinstance(batch, LoadFailure):
+                raise SphposeError(batch.message)
+            yield batch
+
+
+def collate(items: list) -> dict:
+    """Stack items into the batch of the contract (tensors stacked, instances/frames as lists).
+
+    A :class:`LoadFailure` among the items is returned as is (the batch failed)."""
+    for it in items:
+        if isinstance(it, LoadFailure):
+            return it
     return {"rgb": torch.stack([it["rgb"] for it in items]),
             "depth": torch.stack([it["depth"] for it in items]),
             "K": torch.stack([it["K"] for it in items]),
@@ -255,12 +314,36 @@ class EpochSampler(torch.utils.data.Sampler):
         return max(self.per_rank() - self.skip, 0)
 
 
-def seed_worker(worker_id: int) -> None:
-    """DataLoader ``worker_init_fn``: seed numpy and random from the worker's torch seed, and
-    ignore Ctrl-C (the main process handles it: finishes the step and saves)."""
+def die_with_parent(parent_pid: int) -> None:
+    """Linux: ask the kernel to SIGKILL this process when its parent dies (``PR_SET_PDEATHSIG``),
+    so a killed ``sphpose train`` leaves no orphan DataLoader worker. Elsewhere a no-op (torch's
+    own watchdog ends orphaned workers there, within seconds)."""
+    import os
+    import signal
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):  # pragma: no cover - no libc prctl
+        return
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+        os._exit(1)
+
+
+def seed_worker(worker_id: int, parent_pid: int | None = None) -> None:
+    """DataLoader ``worker_init_fn``: seed numpy and random from the worker's torch seed, ignore
+    Ctrl-C (the main process handles it: finishes the step and saves) and, given the main
+    process's ``parent_pid``, die with it."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if parent_pid is not None:
+        die_with_parent(parent_pid)
     s = torch.initial_seed() % 2**32
     np.random.seed(s)
     random.seed(s)
@@ -272,9 +355,12 @@ def make_loader(dataset: PoseDataset, sampler: EpochSampler, batch_size: int, wo
 
     Its own generator (seeded from the sampler's seed and epoch) gives the worker base seeds, so
     creating an iterator never draws from the global torch RNG (which the model's training uses).
+    A bad file met in a worker ends the iteration with its one-line :class:`SphposeError`.
     """
+    import functools
+
     g = torch.Generator().manual_seed(sampler.seed * 7919 + sampler.epoch)
-    return torch.utils.data.DataLoader(dataset, batch_size=batch_size, sampler=sampler, num_workers=workers,
-                                       collate_fn=collate, worker_init_fn=seed_worker, generator=g,
-                                       drop_last=drop_last, persistent_workers=False,
-                                       pin_memory=False)
+    return CheckedLoader(_WorkerSafe(dataset) if workers > 0 else dataset, batch_size=batch_size, sampler=sampler,
+                         num_workers=workers, collate_fn=collate, generator=g,
+                         worker_init_fn=functools.partial(seed_worker, parent_pid=os.getpid()),
+                         drop_last=drop_last, persistent_workers=False, pin_memory=False)
