@@ -11,7 +11,7 @@ from typing import Optional
 
 import typer
 
-from sphpose_cli.cli.common import command, console
+from sphpose_cli.cli.common import command, console, err_console
 from sphpose_cli.cli.main import app
 
 
@@ -59,6 +59,8 @@ def print_summary(summary: dict) -> None:
                 for c in cols[4:]]
         t.add_row(label, str(r["instances"]), *vals, end_section=r["object"] in ("MEAN",))
     console.print(t)
+    for w in summary.get("warnings", []):
+        err_console.print(f"sphpose: warning: {w}", markup=False)
     console.print(f"* symmetric (ADD-S in ADD(-S)); ALL = pooled curve, MEAN = mean of objects. "
                   f"Wrote {summary['out_dir']}/ ({', '.join(f for f in summary['files'] if not f.startswith('plots/'))}"
                   f"{', plots/' if any(f.startswith('plots/') for f in summary['files']) else ''}).",

@@ -5,6 +5,9 @@
   ``poses_icp`` K×7 ``[qw qx qy qz tx ty tz]`` (quaternion w first, t metres, object→camera).
 - DenseFusion ``Densefusion_{iterative,wo_refine}_result/%04d.mat``: ``poses`` K×7, row k
   belongs to row k of PoseCNN's ``rois`` of the same frame (``--rois`` names that folder).
+- The YCB_Video_toolbox's own ``results_PoseCNN/%04d.mat`` (2017, read by its
+  ``evaluate_poses_keyframe.m``; also ``poses_multiview[_icp]``) has the same variables with
+  4-digit names: a folder holding ``0000.mat`` and no ``000000.mat`` is read that way.
 - File ``i`` is frame ``i`` of the keyframe list (0-based). Each file must exist.
 - A zero quaternion (DenseFusion's marker for a lost detection) or a non-finite row is a failed
   detection: no prediction, counted in ``stats["failed_rows"]``.
@@ -103,9 +106,19 @@ def _frame_predictions(frame: tuple[int, int], cls: np.ndarray, scores: np.ndarr
     return out, int(np.sum(~ok))
 
 
+def posecnn_name(folder: Path) -> str:
+    """The file-name pattern of a PoseCNN results folder: ``%06d.mat`` (RSS2018) or ``%04d.mat``
+    (the toolbox's ``results_PoseCNN``); neither first file present is an InputError."""
+    if (folder / "000000.mat").is_file():
+        return "{:06d}.mat"
+    if (folder / "0000.mat").is_file():
+        return "{:04d}.mat"
+    raise InputError(folder, "no 000000.mat (results_PoseCNN_RSS2018) or 0000.mat (results_PoseCNN) in the folder")
+
+
 def read_posecnn_folder(folder: str | Path, obj_ids: Sequence[int], frames: Sequence[tuple[int, int]],
                         icp: bool = False) -> tuple[list[PosePrediction], dict]:
-    """Read ``results_PoseCNN_RSS2018``-style ``%06d.mat`` files, one per frame of ``frames``.
+    """Read PoseCNN ``%06d.mat`` (RSS2018) or ``%04d.mat`` (toolbox) files, one per frame of ``frames``.
 
     Args:
         folder: the result folder.
@@ -119,9 +132,10 @@ def read_posecnn_folder(folder: str | Path, obj_ids: Sequence[int], frames: Sequ
     if not folder.is_dir():
         raise InputError(folder, "PoseCNN result folder not found")
     var = "poses_icp" if icp else "poses"
+    name = posecnn_name(folder)
     preds, rows, failed = [], 0, 0
     for i, frame in enumerate(frames):
-        path = folder / f"{i:06d}.mat"
+        path = folder / name.format(i)
         m = load_mat(path, ["rois", var])
         cls, scores = parse_rois(m["rois"], path, len(obj_ids))
         R, t, ok = parse_poses(m[var], path, var)
@@ -146,9 +160,10 @@ def read_densefusion_folder(folder: str | Path, rois_dir: str | Path, obj_ids: S
         raise InputError(folder, "DenseFusion result folder not found")
     if not rois_dir.is_dir():
         raise InputError(rois_dir, "PoseCNN rois folder (--rois) not found")
+    name = posecnn_name(rois_dir)
     preds, rows, failed = [], 0, 0
     for i, frame in enumerate(frames):
-        rpath = rois_dir / f"{i:06d}.mat"
+        rpath = rois_dir / name.format(i)
         cls, scores = parse_rois(load_mat(rpath, ["rois"])["rois"], rpath, len(obj_ids))
         path = folder / f"{i:04d}.mat"
         R, t, ok = parse_poses(load_mat(path, ["poses"])["poses"], path, "poses")

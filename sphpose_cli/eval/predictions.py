@@ -5,9 +5,13 @@ BOP results CSV (bop_toolkit ``inout.load_bop_results``/``save_bop_results``, bo
     scene_id,im_id,obj_id,score,R,t,time
     48,1,2,0.93,r11 r12 r13 r21 r22 r23 r31 r32 r33,tx ty tz,0.05
 
-``R`` row-major, ``t`` in **mm**, ``time`` seconds (−1 = unknown). The header is optional and
-only recognised as the first line. Every value is checked; a bad line is an
-:class:`~sphpose_cli.errors.InputError` naming the file and line.
+``R`` row-major, ``t`` in **mm**, ``time`` seconds (−1 = unknown). Every value is checked; a bad
+line is an :class:`~sphpose_cli.errors.InputError` naming the file and line.
+
+Dialects accepted (what Excel and other tools write): a UTF-8 BOM, CRLF line ends, and a header
+(first non-blank line) with the columns in any order; columns are then read by name, ``time`` is
+optional (−1) and other columns are ignored. Without a header the seven bop19 columns are
+positional. A header that lacks a column is an error naming it.
 """
 
 from __future__ import annotations
@@ -104,56 +108,93 @@ def _float(text: str, what: str, path: Path, line: int) -> float:
     return v
 
 
-def parse_bop_line(text: str, path: Path, line: int) -> PosePrediction:
-    """One CSV data line to a :class:`PosePrediction` (t converted mm → m, R projected on SO(3))."""
+COLUMNS = tuple(BOP_HEADER.split(","))
+#: Positional columns of a file without a header.
+POSITIONAL = {c: k for k, c in enumerate(COLUMNS)}
+
+
+def parse_header(text: str, path: Path) -> dict[str, int] | None:
+    """The column map {name: field index} of a header line, or None when ``text`` is data."""
+    names = [f.strip().strip('"').lower() for f in text.split(",")]
+    if not any(n in ("scene_id", "im_id", "obj_id") for n in names):
+        return None
+    cols = {c: names.index(c.lower()) for c in COLUMNS if c.lower() in names}
+    missing = [c for c in COLUMNS if c not in cols and c != "time"]
+    if missing:
+        raise InputError(path, f"header lacks column {missing[0]!r} (needs {BOP_HEADER}; time is optional)", 1)
+    return cols
+
+
+def parse_bop_line(text: str, path: Path, line: int, cols: dict[str, int] | None = None) -> PosePrediction:
+    """One CSV data line to a :class:`PosePrediction` (t converted mm → m, R projected on SO(3)).
+
+    ``cols``: the header's column map (default: the seven bop19 columns in order).
+    """
     fields = text.split(",")
-    if len(fields) != 7:
-        raise InputError(path, f"expected 7 comma-separated fields ({BOP_HEADER}), got {len(fields)}", line)
-    scene = _int(fields[0], "scene_id", path, line)
-    im = _int(fields[1], "im_id", path, line)
-    obj = _int(fields[2], "obj_id", path, line)
-    score = _float(fields[3], "score", path, line)
-    R = checked_rotation(_floats(fields[4], 9, "R", path, line).reshape(3, 3), path, line)
-    t = _floats(fields[5], 3, "t", path, line) / 1000.0
-    time_s = _float(fields[6], "time", path, line)
+    if cols is None:
+        cols = POSITIONAL
+        if len(fields) != 7:
+            raise InputError(path, f"expected 7 comma-separated fields ({BOP_HEADER}), got {len(fields)}", line)
+    elif len(fields) <= max(cols.values()):
+        raise InputError(path, f"expected {max(cols.values()) + 1} comma-separated fields as in the header, "
+                               f"got {len(fields)}", line)
+    f = {c: fields[k] for c, k in cols.items()}
+    scene = _int(f["scene_id"], "scene_id", path, line)
+    im = _int(f["im_id"], "im_id", path, line)
+    obj = _int(f["obj_id"], "obj_id", path, line)
+    score = _float(f["score"], "score", path, line)
+    R = checked_rotation(_floats(f["R"], 9, "R", path, line).reshape(3, 3), path, line)
+    t = _floats(f["t"], 3, "t", path, line) / 1000.0
+    time_s = _float(f["time"], "time", path, line) if "time" in f else -1.0
     return PosePrediction(scene, im, obj, score, R, t, time_s)
 
 
 def read_bop_csv(path: str | Path, obj_ids: Iterable[int] | None = None,
-                 frames: Iterable[tuple[int, int]] | None = None) -> list[PosePrediction]:
+                 frames: Iterable[tuple[int, int]] | None = None, stats: dict | None = None) -> list[PosePrediction]:
     """Read a BOP results CSV into predictions (metres).
 
     Args:
         path: the CSV file.
         obj_ids: the dataset's object ids; another obj_id is an error (when given).
-        frames: the split's (scene_id, im_id) pairs; a line naming another is an error (when given).
+        frames: the evaluated (scene_id, im_id) pairs; rows for other images are counted and
+            ignored, as bop_toolkit's evaluation ignores them (when given).
+        stats: when given, filled with ``rows`` (data lines), ``ignored_rows`` and
+            ``ignored_example`` ((scene_id, im_id) of the first ignored row, or None).
     Raises:
-        InputError: unreadable file, or a bad line (with its line number).
+        InputError: unreadable file, a bad header, or a bad line (with its line number).
     """
     path = Path(path)
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
+        lines = path.read_bytes().decode("utf-8-sig").splitlines()
     except FileNotFoundError:
         raise InputError(path, "predictions file not found") from None
+    except IsADirectoryError:
+        raise InputError(path, "is a folder, not a predictions CSV (a result folder needs --format)") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(path, f"cannot read ({exc})") from None
     known_obj = set(obj_ids) if obj_ids is not None else None
     known_frames = set(frames) if frames is not None else None
-    scenes = {s for s, _ in known_frames} if known_frames is not None else None
-    out = []
+    out, cols, first, ignored, example, n_rows = [], None, True, 0, None, 0
     for no, text in enumerate(lines, start=1):
         if not text.strip():
             continue
-        if no == 1 and text.strip().replace(" ", "").startswith("scene_id"):
-            continue
-        p = parse_bop_line(text, path, no)
+        if first:
+            first = False
+            cols = parse_header(text, path)
+            if cols is not None:
+                continue
+        n_rows += 1
+        p = parse_bop_line(text, path, no, cols)
         if known_obj is not None and p.obj_id not in known_obj:
-            raise InputError(path, f"unknown obj_id {p.obj_id} (dataset has {sorted(known_obj)})", no)
+            raise InputError(path, f"unknown obj_id {p.obj_id}: the dataset has no model for it "
+                                   f"(it has {sorted(known_obj)})", no)
         if known_frames is not None and (p.scene_id, p.im_id) not in known_frames:
-            what = (f"scene {p.scene_id} is not in the dataset split" if p.scene_id not in scenes
-                    else f"image {p.im_id} of scene {p.scene_id} is not in the dataset split")
-            raise InputError(path, what, no)
+            ignored += 1
+            example = example or (p.scene_id, p.im_id)
+            continue
         out.append(p)
+    if stats is not None:
+        stats.update(rows=n_rows, ignored_rows=ignored, ignored_example=example)
     return out
 
 

@@ -19,6 +19,7 @@ from typing import Sequence
 from sphpose_cli.data.bop import BopDataset
 from sphpose_cli.errors import InputError, SphposeError
 from sphpose_cli.eval import report
+from sphpose_cli.eval.frames import to_dataset_frame
 from sphpose_cli.eval.matfiles import read_densefusion_folder, read_posecnn_folder
 from sphpose_cli.eval.predictions import PosePrediction, read_bop_csv
 from sphpose_cli.eval.scoring import compute_errors, errors_csv_text, read_errors_csv
@@ -57,14 +58,43 @@ def load_predictions(ds: BopDataset, predictions, fmt: str, split: str, targets:
         preds = list(predictions)
         return preds, {"rows": len(preds), "failed_rows": 0}
     if fmt == "bop":
-        preds = read_bop_csv(predictions, ds.obj_ids, frames_in_split)
-        return preds, {"rows": len(preds), "failed_rows": 0}
+        evaluated = set(targets.frames) if targets is not None else frames_in_split
+        st: dict = {}
+        preds = read_bop_csv(predictions, ds.obj_ids, evaluated, stats=st)
+        return preds, {"rows": st["rows"], "failed_rows": 0, "ignored_rows": st["ignored_rows"],
+                       "ignored_example": st["ignored_example"]}
     frames = keyframe_list(ds, targets, frames_in_split)
     if fmt == "posecnn":
-        return read_posecnn_folder(predictions, ds.obj_ids, frames, icp=icp)
-    if rois is None:
+        preds, stats = read_posecnn_folder(predictions, ds.obj_ids, frames, icp=icp)
+    elif rois is None:
         raise SphposeError("--format densefusion needs --rois, the PoseCNN results folder whose rois give each row its class")
-    return read_densefusion_folder(predictions, rois, ds.obj_ids, frames)
+    else:
+        preds, stats = read_densefusion_folder(predictions, rois, ds.obj_ids, frames)
+    preds, stats["frame_conversion"] = to_dataset_frame(ds, preds, fmt)
+    return preds, stats
+
+
+def check_gt_objects(ds: BopDataset, split: str, frames) -> None:
+    """Every GT object of the scored frames has a ``models_info.json`` entry (else a dataset error)."""
+    info = ds.models_dir / "models_info.json"
+    for scene, im in frames:
+        for g in ds.scene_gt(split, scene).get(im, []):
+            if g.obj_id not in ds.objects:
+                raise InputError(info, f"has no entry for obj_id {g.obj_id}, which "
+                                       f"{ds.scene_dir(split, scene) / 'scene_gt.json'} uses (image {im})")
+
+
+def warnings_of(stats: dict, found: int, instances: int) -> list[str]:
+    """What the user should know about a scoring that still succeeded."""
+    out = []
+    if stats.get("ignored_rows"):
+        s, i = stats["ignored_example"]
+        out.append(f"{stats['ignored_rows']} of {stats['rows']} prediction rows are for images outside the "
+                   f"evaluated targets and were ignored (e.g. scene {s} image {i})")
+    if found == 0:
+        out.append(f"no prediction matched any of the {instances} ground-truth instances: "
+                   "every one counts as missed")
+    return out
 
 
 def run_eval(data: str | Path | BopDataset, predictions: str | Path | Sequence[PosePrediction], fmt: str = "bop",
@@ -98,6 +128,7 @@ def run_eval(data: str | Path | BopDataset, predictions: str | Path | Sequence[P
     ds = data if isinstance(data, BopDataset) else BopDataset(data)
     frames_in_split = set(ds.frames(split))
     tg = load_targets(targets, frames_in_split, ds.obj_ids) if targets is not None else None
+    check_gt_objects(ds, split, tg.frames if tg is not None else sorted(frames_in_split))
     stats: dict = {}
     if fmt == "errors" and isinstance(predictions, (str, Path)):
         rows = read_errors_csv(predictions, ds.obj_ids)
@@ -125,6 +156,7 @@ def run_eval(data: str | Path | BopDataset, predictions: str | Path | Sequence[P
             "targets": str(targets) if targets is not None else None,
             "instances": len(rows), "found": sum(r.found for r in rows),
             "missing": sum(not r.found for r in rows), **{k: v for k, v in stats.items() if k != "files"},
+            "warnings": warnings_of(stats, sum(r.found for r in rows), len(rows)),
             "columns": list(columns), "rows": [_jsonable(r) for r in trows],
             "ALL": _jsonable(trows[-2]), "MEAN": _jsonable(trows[-1]),
             "score_seconds": round(t_score, 3), "files": files + ["summary.json"],

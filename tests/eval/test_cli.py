@@ -109,7 +109,6 @@ BAD_LINES = {
     "non_numeric": ("48,1,1,1.0,1 0 0 0 1 0 0 0 1,0 0 abc,-1", "mine.csv:3: t is not numeric"),
     "not_rotation": ("48,1,1,1.0,1 0 0 0 1 0 0 0 2,0 0 900,-1", "mine.csv:3: R is not a rotation"),
     "unknown_obj": ("48,1,9,1.0,1 0 0 0 1 0 0 0 1,0 0 900,-1", "mine.csv:3: unknown obj_id 9"),
-    "unknown_image": ("48,77,1,1.0,1 0 0 0 1 0 0 0 1,0 0 900,-1", "mine.csv:3: image 77 of scene 48"),
     "fields": ("48,1,1,1.0", "mine.csv:3: expected 7 comma-separated fields"),
     "inf": ("48,1,1,1.0,1 0 0 0 1 0 0 0 1,0 0 inf,-1", "mine.csv:3: t has NaN or inf"),
 }

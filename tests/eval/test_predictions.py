@@ -65,8 +65,6 @@ BAD = {
     "nan": (f"48,1,1,1.0,{GOOD_R},0 nan 1000,-1", "t has NaN or inf"),
     "inf_score": (f"48,1,1,inf,{GOOD_R},0 0 1000,-1", "score is NaN or inf"),
     "unknown_obj": (f"48,1,7,1.0,{GOOD_R},0 0 1000,-1", "unknown obj_id 7"),
-    "unknown_scene": (f"50,1,1,1.0,{GOOD_R},0 0 1000,-1", "scene 50 is not in the dataset"),
-    "unknown_image": (f"48,9,1,1.0,{GOOD_R},0 0 1000,-1", "image 9 of scene 48 is not in the dataset"),
 }
 
 
