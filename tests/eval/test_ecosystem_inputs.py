@@ -105,7 +105,7 @@ def test_rows_outside_the_targets_are_counted_and_ignored(toy_root, exact_lines,
     assert s["ignored_rows"] == 2 and s["found"] == 18
     assert "2 of 20 prediction rows are for images outside the evaluated targets" in res.stderr
     # with targets: rows for the other test images are ignored too
-    (tmp_path / "kf.txt").write_text("0048/000000\n")
+    (tmp_path / "kf.txt").write_text("0048/000001\n")
     res = _eval("--data", toy_root, "--predictions", p, "--table", "ycb", "--out", tmp_path / "o2", "--no-plots",
                 "--targets", tmp_path / "kf.txt")
     assert res.exit_code == 0, res.output
