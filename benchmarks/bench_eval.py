@@ -4,8 +4,11 @@ Fixture (synthetic, in a temporary folder): 21 objects with 2,550-2,650 surface 
 (boxes, cylinders, ellipsoids of YCB-like size), 12 scenes with the keyframe set's per-video image
 counts (2,949 images), 3-7 objects per image (~15k GT instances). Predictions: 90 % near the GT
 (rotation ~3°, translation ~1 cm), 5 % wrong (random rotation, 5 cm), 5 % missing; written as a
-BOP CSV. Each configuration (nearest-neighbour backend × threads) runs in a fresh process
-(OpenMP reads ``OMP_NUM_THREADS`` at start): read the CSV + score every instance.
+BOP CSV. Each configuration (nearest-neighbour backend × threads; default = every core) runs in
+a fresh process: read the CSV + score every instance. In the same process, on the same found
+instances, bop_toolkit's way (``pose_error.adi``: a ``cKDTree`` over the estimate-posed points
+built for every pose, queried with the GT-posed points, one thread) is timed and its ADD-S is the
+float64 reference that ours must equal to 1e-6 m.
 
 Identity and speed ratio: on a random subset of found instances, ADD-S from the KD-tree path vs an
 exact N×N search (``scipy.spatial.distance.cdist`` in the camera frame, PVN3D's ``cal_adds_cuda``
@@ -98,9 +101,31 @@ def build_fixture(root: Path, seed: int = 0) -> dict:
     return {"images": sum(SCENE_IMAGES), "instances": n_inst, "predictions": len(preds)}
 
 
-def score_once(root: str, backend: str) -> dict:
-    """(In a worker process) read the CSV and score every instance; timings in seconds."""
+def bop_toolkit_adds(ds, preds, split: str = "test") -> tuple[dict, float, float]:
+    """bop_toolkit's ADD-S (``pose_error.adi``) of every found instance: {(s, i, o): m}, wall s, CPU s."""
+    from scipy.spatial import cKDTree
+
+    from sphpose_cli.eval.predictions import best_per_key
+    from sphpose_cli.eval.scoring import gt_instances
+
+    best = best_per_key(preds)
+    inst = [g for g in gt_instances(ds, split) if (g[0], g[1], g[2]) in best]
+    pts = {o: ds.model_points(o) for o in ds.obj_ids}
+    out = {}
+    t0, c0 = time.perf_counter(), time.process_time()
+    for s, i, o, Rg, tg in inst:
+        p = best[(s, i, o)]
+        pe = pts[o] @ p.R_m2c.T + p.t_m2c.reshape(1, 3)
+        pg = pts[o] @ Rg.T + tg.reshape(1, 3)
+        out[(s, i, o)] = float(cKDTree(pe).query(pg, k=1)[0].mean())
+    return out, time.perf_counter() - t0, time.process_time() - c0
+
+
+def score_once(root: str, backend: str, threads: int | None, with_bop: bool) -> dict:
+    """(In a worker process) read the CSV and score every instance; timings in seconds. With
+    ``with_bop``, also bop_toolkit's way on the same found instances and the largest difference."""
     from sphpose_cli.data.bop import BopDataset
+    from sphpose_cli.eval.metrics import default_threads
     from sphpose_cli.eval.predictions import read_bop_csv
     from sphpose_cli.eval.scoring import compute_errors
 
@@ -108,13 +133,22 @@ def score_once(root: str, backend: str) -> dict:
     ds = BopDataset(root)
     frames = ds.frames("test")
     preds = read_bop_csv(Path(root) / "preds.csv", ds.obj_ids, frames)
+    for o in ds.obj_ids:
+        ds.model_points(o)  # both ways read the models once, outside the timing
     t1, c1 = time.perf_counter(), time.process_time()
-    rows = compute_errors(ds, preds, "test", backend=backend)
+    rows = compute_errors(ds, preds, "test", backend=backend, threads=threads)
     t2, c2 = time.perf_counter(), time.process_time()
-    return {"read_s": t1 - t0, "score_s": t2 - t1, "total_s": t2 - t0, "read_cpu_s": c1 - c0,
-            "score_cpu_s": c2 - c1, "load": os.getloadavg()[0], "instances": len(rows),
-            "found": sum(r.found for r in rows),
-            "adds_sum": float(sum(r.adds_m for r in rows if r.found))}
+    res = {"read_s": t1 - t0, "score_s": t2 - t1, "total_s": t2 - t0, "read_cpu_s": c1 - c0,
+           "score_cpu_s": c2 - c1, "load": os.getloadavg()[0], "instances": len(rows),
+           "found": sum(r.found for r in rows), "threads": threads or default_threads(),
+           "adds_sum": float(sum(r.adds_m for r in rows if r.found))}
+    if with_bop:
+        ref, wall, cpu = bop_toolkit_adds(ds, preds)
+        ours = {(r.scene_id, r.im_id, r.obj_id): r.adds_m for r in rows if r.found}
+        assert set(ours) == set(ref)
+        res.update(bop_score_s=wall, bop_score_cpu_s=cpu, bop_instances=len(ref),
+                   max_abs_diff_vs_bop_m=max(abs(ours[k] - ref[k]) for k in ref))
+    return res
 
 
 def subset_check(root: Path, seed: int = 1) -> dict:
@@ -154,53 +188,57 @@ def subset_check(root: Path, seed: int = 1) -> dict:
     return out
 
 
-def _worker(root: str, backend: str, threads: int) -> dict:
-    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "PYTHONPATH": str(ROOT)}
+def _worker(root: str, backend: str, threads: int | None, with_bop: bool) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env.pop("OMP_NUM_THREADS", None)  # the evaluator chooses its threads itself
     code = ("import json, sys; sys.path.insert(0, %r); from benchmarks.bench_eval import score_once; "
-            "print(json.dumps(score_once(%r, %r)))" % (str(ROOT), root, backend))
+            "print(json.dumps(score_once(%r, %r, %r, %r)))" % (str(ROOT), root, backend, threads, with_bop))
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     from benchmarks._common import write_result
     from sphpose_cli.eval import metrics as M
 
+    load_before = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="bench_eval_") as tmp:
         root = Path(tmp) / "ycb_like"
         t = time.perf_counter()
         info = build_fixture(root)
         print(f"fixture: {info} in {time.perf_counter() - t:.1f} s", flush=True)
-        rows = []
-        backends = ["scipy"] + (["pykdtree"] if M._PyKDTree is not None else [])
-        sums = []
-        for backend in backends:
-            for threads in (1, 2):
-                r = _worker(str(root), backend, threads)
-                sums.append(r["adds_sum"])
-                rows.append({"config": f"{backend}, {threads} thread(s)", "instances": r["instances"],
-                             "found": r["found"], "read_csv_s": r["read_s"], "score_s": r["score_s"],
-                             "total_s": r["total_s"], "score_cpu_s": r["score_cpu_s"],
-                             "read_cpu_s": r["read_cpu_s"], "load_avg": r["load"]})
-                print(rows[-1], flush=True)
+        rows, sums = [], []
+        backends = (["pykdtree"] if M._PyKDTree is not None else []) + ["scipy"]
+        configs = [(backends[0], None, True), (backends[0], 1, False)] + [(b, None, False) for b in backends[1:]]
+        for backend, threads, with_bop in configs:
+            r = _worker(str(root), backend, threads, with_bop)
+            sums.append(r["adds_sum"])
+            row = {"config": f"{backend}, {r['threads']} thread(s)" + (" (default)" if threads is None else ""),
+                   "instances": r["instances"], "found": r["found"], "read_csv_s": r["read_s"],
+                   "score_s": r["score_s"], "score_cpu_s": r["score_cpu_s"], "load_avg": r["load"]}
+            if with_bop:
+                bop = {"bop_toolkit_way_s": r["bop_score_s"], "bop_toolkit_way_cpu_s": r["bop_score_cpu_s"],
+                       "speedup_vs_bop_toolkit_way": r["bop_score_s"] / r["score_s"],
+                       "max_abs_diff_vs_bop_toolkit_m": r["max_abs_diff_vs_bop_m"]}
+                row.update(bop)
+            rows.append(row)
+            print(rows[-1], flush=True)
         check = subset_check(root)
         print(check, flush=True)
-    n_found = rows[0]["found"]
-    brute_full = check["bruteforce_ms_per_instance"] * n_found / 1e3
+    bop_s = rows[0].get("bop_toolkit_way_s")
     for r in rows:
         backend = r["config"].split(",")[0]
-        r["bruteforce_full_est_s"] = brute_full
-        r["speedup_vs_bruteforce"] = brute_full / r["score_s"]
-        r["cpu_speedup_vs_bruteforce"] = check["bruteforce_cpu_ms_per_instance"] * n_found / 1e3 / r["score_cpu_s"]
-        r["subset_max_abs_diff_m"] = check[f"{backend}_max_abs_diff_m"]
-    notes = (f"Fixture: {info}. Brute force = exact N×N cdist ADD-S, measured on {check['subset']} random found "
-             f"instances ({check['bruteforce_ms_per_instance']:.2f} ms each) and scaled to all found instances. "
-             "Per-instance on that subset (tree built each time, 1 thread): "
-             + ", ".join(f"{k} = {v:.3g}" for k, v in check.items() if k.endswith("instance_incl_tree_build"))
-             + f". ADD-S sums agree across configurations to {max(sums) - min(sums):.2e} m. "
-             f"Machine shared with other jobs (load average ~{rows[0]['load_avg']:.0f} on 2 cores): wall times are "
-             "inflated by contention; score_cpu_s is the process CPU time (all threads summed).")
+        if bop_s is not None:
+            r["speedup_vs_bop_toolkit_way"] = bop_s / r["score_s"]
+        r["subset_max_abs_diff_vs_bruteforce_m"] = check[f"{backend}_max_abs_diff_m"]
+    notes = (f"Fixture: {info}. bop_toolkit's way = pose_error.adi (a cKDTree over the estimate-posed points per pose, "
+             f"1 thread) on the same {rows[0].get('found')} found instances in the first configuration's process; its "
+             f"ADD-S is the float64 reference (max |ours - it| = {rows[0].get('max_abs_diff_vs_bop_toolkit_m', float('nan')):.2e} m). "
+             f"Brute force (exact N×N cdist) on {check['subset']} random found instances: "
+             f"{check['bruteforce_ms_per_instance']:.2f} ms each. ADD-S sums agree across configurations to "
+             f"{max(sums) - min(sums):.2e} m. Load average (1, 5, 15 min) before: "
+             f"{', '.join(f'{x:.1f}' for x in load_before)}; after: {', '.join(f'{x:.1f}' for x in os.getloadavg())} "
+             f"on {os.cpu_count()} cores (shared machine: wall times include contention; *_cpu_s is process CPU time).")
     write_result("eval", "python benchmarks/bench_eval.py", rows, notes)
 
 

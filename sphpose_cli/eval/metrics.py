@@ -37,8 +37,8 @@ class PointIndex:
     Args:
         points: (N, 3) model points, model frame, metres.
         backend: "auto", "pykdtree" or "scipy".
-        workers: threads for the scipy backend; default ``OMP_NUM_THREADS`` (else 1), which is
-            also what pykdtree's OpenMP uses.
+        workers: query threads; default every core this process may use (:func:`default_threads`).
+            pykdtree's OpenMP pool is set to it for each query (threadpoolctl), scipy's ``workers``.
     """
 
     def __init__(self, points: np.ndarray, backend: str = "auto", workers: int | None = None):
@@ -48,27 +48,41 @@ class PointIndex:
         if backend == "pykdtree" and _PyKDTree is None:
             raise ValueError("pykdtree is not installed")
         self.backend = backend
-        self.workers = workers if workers is not None else _env_threads()
-        if backend == "pykdtree":
-            self._tree = _PyKDTree(self.points, leafsize=16)
-        else:
-            self._tree = cKDTree(self.points, leafsize=16)
+        self.workers = int(workers) if workers is not None else default_threads()
+        ck = cKDTree(self.points, leafsize=16)
+        #: The points' order in the tree's leaves: queries made from points in this order visit
+        #: the tree coherently (fewer cache misses); a mean over the points does not depend on it.
+        self.order = np.asarray(ck.indices, dtype=np.int64)
+        self._tree = _PyKDTree(self.points, leafsize=16) if backend == "pykdtree" else ck
 
     def nearest(self, queries: np.ndarray) -> np.ndarray:
         """Distance from each query (M, 3) metres to its nearest model point: (M,) float64."""
         q = np.ascontiguousarray(queries, dtype=np.float64).reshape(-1, 3)
         if self.backend == "pykdtree":
-            d, _ = self._tree.query(q, k=1)
+            with _openmp_threads(self.workers):
+                d, _ = self._tree.query(q, k=1)
         else:
             d, _ = self._tree.query(q, k=1, workers=self.workers)
         return np.asarray(d, dtype=np.float64).reshape(-1)
 
 
-def _env_threads() -> int:
+def default_threads() -> int:
+    """Every core this process may run on (the CPU affinity mask), at least 1."""
     try:
-        return max(1, int(os.environ.get("OMP_NUM_THREADS", "1")))
-    except ValueError:
-        return 1
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _openmp_threads(n: int):
+    """Context: OpenMP (pykdtree's libgomp) runs ``n`` threads; a no-op without threadpoolctl."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=n, user_api="openmp")
 
 
 # --------------------------------------------------------------------------- single pose
@@ -138,6 +152,9 @@ def adi_batch(R_e: np.ndarray, t_e: np.ndarray, R_g: np.ndarray, t_g: np.ndarray
     """ADD-S for B poses of one object: (B,) metres. Arguments as :func:`add_batch`."""
     out = np.empty(len(R_e))
     n = len(pts)
+    order = getattr(index, "order", None)
+    if order is not None and len(order) == n:
+        pts = pts[order]  # the GT points in the tree's order (same mean, faster queries)
     for s in range(0, len(R_e), BATCH):
         sl = slice(s, s + BATCH)
         q = adi_queries(R_e[sl], t_e[sl], R_g[sl], t_g[sl], pts)

@@ -63,7 +63,8 @@ def gt_instances(ds: BopDataset, split: str, targets: Targets | None = None) -> 
 
 
 def compute_errors(ds: BopDataset, preds: Iterable[PosePrediction], split: str = "test",
-                   targets: Targets | None = None, backend: str = "auto") -> list[ErrorRow]:
+                   targets: Targets | None = None, backend: str = "auto",
+                   threads: int | None = None) -> list[ErrorRow]:
     """Errors of every GT instance of ``split`` (or of ``targets``), batched per object.
 
     Args:
@@ -72,6 +73,7 @@ def compute_errors(ds: BopDataset, preds: Iterable[PosePrediction], split: str =
         split: BOP split folder.
         targets: optional :class:`Targets` selection.
         backend: nearest-neighbour backend for ADD-S (:class:`PointIndex`).
+        threads: ADD-S query threads (default: every core; the result does not depend on it).
     Returns:
         one :class:`ErrorRow` per GT instance, in :func:`gt_instances` order.
     """
@@ -91,7 +93,7 @@ def compute_errors(ds: BopDataset, preds: Iterable[PosePrediction], split: str =
         R_e = np.stack([p.R_m2c for p in P]).astype(np.float64)
         t_e = np.stack([p.t_m2c for p in P]).astype(np.float64)
         a = add_batch(R_e, t_e, R_g, t_g, pts)
-        s_ = adi_batch(R_e, t_e, R_g, t_g, pts, PointIndex(pts, backend=backend))
+        s_ = adi_batch(R_e, t_e, R_g, t_g, pts, PointIndex(pts, backend=backend, workers=threads))
         r, d = re_deg(R_e, R_g), te(t_e, t_g)
         for j, k in enumerate(ks):
             row = rows[k]
