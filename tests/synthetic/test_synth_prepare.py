@@ -148,6 +148,10 @@ def test_bad_backgrounds_and_profile(tmp_path):
     with pytest.raises(InputError, match="no JPEG/PNG") as e:
         prepare_synthetic(tmp_path / "o", "mini", backgrounds_dir=empty, limit_frames=1, limit_scenes=1)
     assert str(empty) in str(e.value)
+    (empty / "a.jpg").write_bytes(np.random.default_rng(0).bytes(500))  # only unreadable images
+    (empty / "b.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"cut short")
+    with pytest.raises(InputError, match="none of the 2 images in the backgrounds folder is readable"):
+        prepare_synthetic(tmp_path / "o", "mini", backgrounds_dir=empty, limit_frames=1, limit_scenes=1)
     with pytest.raises(SphposeError, match="unknown profile"):
         prepare_synthetic(tmp_path / "o", "huge")
     assert not (tmp_path / "o").exists()

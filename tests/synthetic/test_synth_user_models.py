@@ -75,8 +75,8 @@ def test_prepare_with_user_models(models_dir, tmp_path):
 
 
 @pytest.mark.parametrize("case,match", [
-    ("empty", "empty or unreadable"), ("noface", "no faces"), ("notex", "texture file missing"),
-    ("garbage", "cannot read mesh|empty"), ("yaml", "unknown key")])
+    ("empty", "empty or unreadable"), ("noface", "no faces"), ("random_obj", "not a valid OBJ"),
+    ("garbage", "not a valid PLY|empty"), ("yaml", "unknown key")])
 def test_bad_meshes(tmp_path, case, match):
     d = tmp_path / "m"
     d.mkdir()
@@ -86,10 +86,9 @@ def test_bad_meshes(tmp_path, case, match):
     elif case == "noface":
         write_ply(d / "a.ply", PlyData(CUBE_V))
         bad = d / "a.ply"
-    elif case == "notex":
-        write_obj(d, "a")
-        (d / "a.png").unlink()
-        bad = d / "a.png"
+    elif case == "random_obj":
+        (d / "a.obj").write_bytes(np.random.default_rng(0).bytes(4000))
+        bad = d / "a.obj"
     elif case == "garbage":
         (d / "a.ply").write_bytes(b"ply\nformat nonsense\n")
         bad = d / "a.ply"
@@ -116,12 +115,40 @@ def test_cli_end_to_end_and_bad_input(models_dir, tmp_path):
     assert r.exit_code == 0 and "already complete" in r.output
     r = runner.invoke(app, ["prepare", "synthetic", "--out", str(out), "--seed", "4"])
     assert r.exit_code == 2 and "different synthetic dataset" in r.output
-    (models_dir / "duck.png").unlink()
+    (models_dir / "duck.obj").write_bytes(np.random.default_rng(1).bytes(3000))
     bad_out = tmp_path / "bad"
     r = runner.invoke(app, ["prepare", "synthetic", "--out", str(bad_out), "--models", str(models_dir)])
-    assert r.exit_code == 2 and "duck.png" in r.output and "texture file missing" in r.output
-    assert sum(ln.startswith("sphpose: error:") for ln in r.output.splitlines()) == 1
+    assert r.exit_code == 2 and "duck.obj" in r.stderr and "not a valid OBJ" in r.stderr, r.output
+    lines = r.stderr.strip().splitlines()  # a unit-guess warning may come first; one error line, last
+    assert lines[-1].startswith("sphpose: error:") and sum("error" in ln for ln in lines) == 1
     assert not bad_out.exists()
+
+
+@pytest.mark.parametrize("missing", ["mtl", "texture"])
+def test_missing_material_or_texture_loads_with_a_default_colour(tmp_path, missing):
+    d = tmp_path / "m"
+    d.mkdir()
+    write_obj(d, "lego")  # as pybullet ships lego/lego.obj without its lego.mtl
+    (d / ("lego.mtl" if missing == "mtl" else "lego.png")).unlink()
+    warnings = []
+    (mesh,) = load_user_models(d, warn=warnings.append)
+    assert len(mesh.faces) == 12
+    assert mesh.texture is None or np.ptp(mesh.texture.reshape(-1, 3), axis=0).max() == 0  # one colour
+    gone = "lego.mtl" if missing == "mtl" else "lego.png"
+    assert any(gone in w and "missing" in w and "colour" in w for w in warnings), warnings
+
+
+def test_missing_texture_renders_through_the_cli(tmp_path):
+    from sphpose_cli.cli.main import app
+
+    d = tmp_path / "m"
+    d.mkdir()
+    write_obj(d, "lego", half=4.0)
+    (d / "lego.mtl").unlink()
+    r = CliRunner().invoke(app, ["prepare", "synthetic", "--out", str(tmp_path / "o"), "--models", str(d),
+                                 "--limit-frames", "1", "--limit-scenes", "1"])
+    assert r.exit_code == 0, r.output
+    assert "lego.mtl" in r.stderr and "default colour" in r.stderr
 
 
 def test_stl_and_glb_load(tmp_path):

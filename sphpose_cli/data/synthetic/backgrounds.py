@@ -20,7 +20,8 @@ IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png")
 def list_backgrounds(folder: str | Path) -> list[Path]:
     """Every JPEG/PNG under ``folder`` (prefers ``folder/JPEGImages`` when present), sorted.
 
-    Raises InputError when the folder is missing or holds no such image.
+    Files that are not complete JPEG/PNG images (checked from their first and last bytes) are
+    left out. Raises InputError when the folder is missing or holds no readable image.
     """
     folder = Path(folder)
     if not folder.is_dir():
@@ -30,7 +31,28 @@ def list_backgrounds(folder: str | Path) -> list[Path]:
                    and not p.name.startswith("."))
     if not files:
         raise InputError(folder, "no JPEG/PNG images found in the backgrounds folder")
-    return files
+    good, first_bad = [], None
+    for p in files:
+        try:
+            _check_image_file(p)
+            good.append(p)
+        except InputError as exc:
+            first_bad = first_bad or exc
+    if not good:
+        raise InputError(folder, f"none of the {len(files)} images in the backgrounds folder is readable "
+                                 f"(e.g. {first_bad})")
+    return good
+
+
+def _check_image_file(path: Path) -> None:
+    """Raise InputError unless ``path`` starts like a PNG/JPEG and is complete."""
+    from sphpose_cli.data.images import JPEG_MAGIC, PNG_MAGIC, check_complete
+
+    with open(path, "rb") as fh:
+        head = fh.read(8)
+    if not (head.startswith(PNG_MAGIC) or head.startswith(JPEG_MAGIC)):
+        raise InputError(path, "not a JPEG or PNG image")
+    check_complete(path, "background image")
 
 
 def smooth_noise(rng: np.random.Generator, h: int, w: int, octaves: int = 4) -> np.ndarray:

@@ -15,6 +15,7 @@ symmetry is given. The model frame is the file's frame, scaled to metres.
 
 from __future__ import annotations
 
+import logging
 import re
 import sys
 from pathlib import Path
@@ -58,24 +59,39 @@ def read_models_yaml(folder: Path) -> dict[str, dict]:
     return {str(k): v for k, v in data.items()}
 
 
-def check_texture_refs(path: Path) -> None:
-    """Raise InputError naming a missing .mtl or texture that ``path`` (.obj/.ply) refers to."""
+def missing_texture_refs(path: Path) -> list[str]:
+    """Warnings for each missing .mtl or texture that ``path`` (.obj/.ply) refers to.
+
+    Such a mesh still loads (as trimesh and Blender load it): its faces get the material's
+    diffuse colour, or a default grey without a material.
+    """
+    out = []
     if path.suffix.lower() == ".obj":
         text = path.read_text(errors="replace")
         for m in re.finditer(r"^\s*mtllib\s+(.+?)\s*$", text, re.M):
             mtl = path.parent / m.group(1)
             if not mtl.is_file():
-                raise InputError(mtl, f"material file missing (referenced by {path.name})")
+                out.append(f"{mtl}: material file missing (referenced by {path.name}); using a default colour")
+                continue
             for t in re.finditer(r"^\s*map_Kd\s+(?:-\S+\s+\S+\s+)*(.+?)\s*$", mtl.read_text(errors="replace"), re.M):
                 tex = mtl.parent / t.group(1)
                 if not tex.is_file():
-                    raise InputError(tex, f"texture file missing (referenced by {mtl.name})")
+                    out.append(f"{tex}: texture file missing (referenced by {mtl.name}); "
+                               "using the material's colour")
     elif path.suffix.lower() == ".ply":
         head = path.read_bytes()[:4096].split(b"end_header")[0].decode("ascii", errors="replace")
         for m in re.finditer(r"^comment\s+TextureFile\s+(.+?)\s*$", head, re.M):
             tex = path.parent / m.group(1)
             if not tex.is_file():
-                raise InputError(tex, f"texture file missing (referenced by {path.name})")
+                out.append(f"{tex}: texture file missing (referenced by {path.name}); using a default colour")
+    return out
+
+
+def check_obj_text(path: Path) -> None:
+    """Raise unless ``path`` looks like a Wavefront OBJ: text with at least one ``v x y z`` line."""
+    data = path.read_bytes()
+    if b"\x00" in data or not re.search(rb"^\s*v\s+\S+\s+\S+\s+\S+", data, re.M):
+        raise InputError(path, "not a valid OBJ file (no 'v x y z' vertex lines; binary or corrupt?)")
 
 
 def _visual_arrays(tm) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
@@ -143,7 +159,13 @@ def load_user_mesh(path: Path, settings: dict | None = None, warn: Callable[[str
     path = Path(path)
     if not path.is_file() or path.stat().st_size == 0:
         raise InputError(path, "mesh file is empty or unreadable")
-    check_texture_refs(path)
+    if path.suffix.lower() == ".obj":
+        check_obj_text(path)
+    for w in missing_texture_refs(path):
+        warn(w)
+    quiet = logging.getLogger("trimesh")
+    level = quiet.level
+    quiet.setLevel(logging.ERROR)  # its own warnings about the missing files: we printed ours
     try:
         tm = trimesh.load(str(path), process=False)
         if isinstance(tm, trimesh.Scene):
@@ -154,7 +176,10 @@ def load_user_mesh(path: Path, settings: dict | None = None, warn: Callable[[str
     except InputError:
         raise
     except Exception as exc:
-        raise InputError(path, f"cannot read mesh ({type(exc).__name__}: {exc})") from None
+        raise InputError(path, f"not a valid {path.suffix.lstrip('.').upper()} mesh "
+                               f"({type(exc).__name__}: {str(exc)[:100]})") from None
+    finally:
+        quiet.setLevel(level)
     if isinstance(tm, trimesh.PointCloud) and len(tm.vertices):
         raise InputError(path, "mesh has no faces (a point cloud cannot be rendered)")
     if not isinstance(tm, trimesh.Trimesh) or len(tm.vertices) == 0:
