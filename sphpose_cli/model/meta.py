@@ -68,25 +68,22 @@ class DatasetMeta:
         """Build from a :class:`~sphpose_cli.data.bop.BopDataset`.
 
         Keypoints are read from ``keypoints_path`` (default ``<dataset>/models/
-        sphpose_keypoints.json``); if that file is missing or has another K they are computed
-        (seeded FPS over the mesh vertices + bbox centre, ``graph.keypoints``) and saved there
-        (kept in memory only when the folder is read-only).
+        sphpose_keypoints.json``) when it exists with this K; otherwise they are computed (seeded
+        FPS over the mesh vertices + bbox centre, ``graph.keypoints``) and kept in the meta, which
+        the run's checkpoints store. Nothing is written into the dataset.
 
         Args:
             ds: the dataset. num_keypoints: K. num_points: surface points per object.
             seed: seed of the surface sampling and of FPS.
         """
-        from sphpose_cli.model.graph.keypoints import KEYPOINTS_FILE, load_keypoints, object_keypoints, save_keypoints
+        from sphpose_cli.model.graph.keypoints import KEYPOINTS_FILE, load_keypoints, object_keypoints
 
         kp_path = Path(keypoints_path) if keypoints_path else ds.models_dir / KEYPOINTS_FILE
         obj_ids = list(ds.obj_ids)
         kps = load_keypoints(kp_path) if kp_path.is_file() else {}
         if any(i not in kps or len(kps[i]) != num_keypoints + 1 for i in obj_ids):
+            # computed, never written into the dataset: they travel in the run's checkpoints (meta)
             kps = {i: object_keypoints(ds.model(i).vertices, num_keypoints, seed) for i in obj_ids}
-            try:
-                save_keypoints(kp_path, kps)
-            except OSError:
-                pass
         pts, nrm = {}, {}
         for k, i in enumerate(obj_ids):
             p, n = sample_model_surface(ds.model(i), num_points, seed + k)

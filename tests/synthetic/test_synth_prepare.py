@@ -169,3 +169,18 @@ def test_backgrounds_folder_is_used(tmp_path):
     rgb = read_rgb(ds.rgb_path("test", 1, 0)).astype(int)
     magenta = (rgb[..., 0] > rgb[..., 1] + 40) & (rgb[..., 2] > rgb[..., 1] + 40)
     assert magenta.mean() > 0.2  # table and backdrop both come from the folder
+
+
+def test_folders_are_ordinary_under_umask_022(tmp_path):
+    """Every folder prepare writes is 0755 under umask 022 (a temporary folder is 0700)."""
+    import os
+    import stat
+
+    old = os.umask(0o022)
+    try:
+        prepare_synthetic(tmp_path / "o", "mini", seed=2, limit_frames=1, limit_scenes=1, noise=False)
+    finally:
+        os.umask(old)
+    modes = {p: stat.S_IMODE(p.stat().st_mode) for p in [tmp_path / "o", *(tmp_path / "o").rglob("*")]
+             if p.is_dir() and not p.is_symlink()}
+    assert modes and all(m == 0o755 for m in modes.values()), {str(p): oct(m) for p, m in modes.items() if m != 0o755}

@@ -34,9 +34,18 @@ from sphpose_cli.data.synthetic.profiles import SyntheticProfile, get_profile
 from sphpose_cli.errors import InputError
 from sphpose_cli.utils.atomic import atomic_dir, write_json
 
+
 GENERATOR = "sphpose-synthetic/1"
 MARKER = ".sphpose_synthetic.json"
 SPLITS = (("train_pbr", ".jpg"), ("test", ".png"))
+
+
+def ordinary_folder(path: Path) -> None:
+    """Give a temporary folder (``mkdtemp``: 0700) the mode of a plain ``mkdir`` under the umask
+    (0755 under 022) before it is renamed into place as a dataset folder."""
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(path, 0o777 & ~mask)
 
 
 @dataclass(frozen=True)
@@ -130,6 +139,7 @@ def render_scene(job: SceneJob, scene_dir: Path, frame_done: Callable[[], None] 
     rng = np.random.default_rng([job.seed, job.split_index, job.scene_id])
     gts, cams, infos = {}, {}, {}
     with atomic_dir(scene_dir) as tmp:
+        ordinary_folder(tmp)
         placements = []
         for im_id in range(job.n_frames):
             if im_id % prof.views_per_arrangement == 0:
@@ -212,6 +222,7 @@ def prepare_synthetic(out: str | Path, profile: str = "mini", seed: int = 0, mod
         from sphpose_cli.data.synthetic.writer import write_models
 
         with atomic_dir(out / "models") as tmp:
+            ordinary_folder(tmp)
             write_models(tmp, meshes)
     write_camera_json(out, prof.K, prof.width, prof.height, prof.depth_scale)
     # ---- scenes
