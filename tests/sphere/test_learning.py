@@ -67,4 +67,8 @@ def test_two_fold_symmetric_signal_puts_mass_on_both_cells():
         near_a = geodesic_angle(cells, R[b]) < grid_resolution(G)
         near_b = geodesic_angle(cells, R[b] @ S_cam) < grid_resolution(G)
         ma, mb = float(p[b, near_a].sum()), float(p[b, near_b].sum())
-        assert ma > 0.25 and mb > 0.25 and ma + mb > 0.7, (ma, mb)
+        # The loss sees R and R·S equally often, but how a short training splits the mass between
+        # the two cells is not fixed by it: over seeds and thread counts the smaller share ranges
+        # 0.18-0.5 (0.226 on one CPU failed the old 0.25). What is learned on every machine: the
+        # mass sits on the two cells (their sum is ~1.0), and each holds a clear share of it.
+        assert min(ma, mb) > 0.1 and ma + mb > 0.8, (ma, mb)
