@@ -122,10 +122,13 @@ class PoseDataset(torch.utils.data.Dataset):
         meta: :class:`sphpose_cli.model.meta.DatasetMeta` (``obj_ids`` fixes the class indices,
             ``image_size`` (W, H) the expected frame size).
         cfg: the resolved :class:`sphpose_cli.config.Config` (augmentations from ``cfg.data``).
-        train: apply augmentations (validation/test items are never augmented).
+        train: apply augmentations (validation/test items are never augmented); a missing
+            ``mask_visib`` file is then an error (else an empty mask).
         frames: optional explicit frame list (overrides ``splits``).
     Raises:
-        SphposeError: the splits hold no frame.
+        SphposeError: the splits hold no frame. Loading raises :class:`InputError` naming the
+        file for an unreadable/truncated image, a missing depth (unless ``model.use_depth`` is
+        false), a missing training mask or a frame missing from ``scene_camera.json``.
     """
 
     def __init__(self, ds: BopDataset, splits: Sequence[str], meta, cfg, train: bool,
@@ -188,9 +191,12 @@ class PoseDataset(torch.utils.data.Dataset):
             if cls is None:
                 continue
             mpath = ds.mask_path(split, scene, im, gt_id, visib=True)
-            if not mpath.is_file():
+            if mpath.is_file():
+                mask = read_mask(mpath)
+            elif self.train:  # training on empty masks would teach "background everywhere"
                 raise InputError(mpath, missing_what(mpath, "visible mask of gt " + str(gt_id)))
-            mask = read_mask(mpath)
+            else:  # inference and scoring splits need no masks (GT masks only with --oracle-masks)
+                mask = np.zeros(hw, dtype=bool)
             if mask.shape != hw:
                 raise InputError(mpath, f"mask is {mask.shape[1]}x{mask.shape[0]}, rgb is {hw[1]}x{hw[0]}")
             label[mask] = cls

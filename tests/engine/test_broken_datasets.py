@@ -201,3 +201,16 @@ def test_killed_train_leaves_no_worker(clean_bop, tmp_path):
     for w in left:
         os.kill(w, signal.SIGKILL)
     assert not left, f"orphan workers {left}"
+
+
+def test_infer_split_needs_no_masks(clean_bop, tmp_path, toy_engine):
+    """A scoring split without mask_visib/ still infers (masks are only GT for --oracle-masks)."""
+    root = tmp_path / "toy"
+    shutil.copytree(clean_bop, root)
+    run = tmp_path / "run"
+    res = runner.invoke(app, ["train", "--data", str(root), "--out", str(run), "--epochs", "1", "--workers", "0",
+                              "--set", "train.batch_size=4", "--no-validate"])
+    assert res.exit_code == 0, res.output
+    shutil.rmtree(root / "test" / "000000" / "mask_visib")
+    res = runner.invoke(app, ["infer", "--run", str(run), "--data", str(root), "--out", str(tmp_path / "p.csv")])
+    assert res.exit_code == 0, res.output
