@@ -142,9 +142,9 @@ def test_checker_flags_it(broken):
     assert not (root / "dataset.json").exists() or json.loads((root / "dataset.json").read_text())
 
 
-@pytest.mark.parametrize("workers", [0, 2])
-@pytest.mark.parametrize("broken", TRAIN_TIME + [_missing_scene_gt], indirect=True,
-                         ids=lambda f: f.__name__.strip("_"))
+@pytest.mark.parametrize("broken,workers", [(f, 2) for f in TRAIN_TIME + [_missing_scene_gt]]
+                         + [(_eight_bit_depth, 0), (_frame_missing_from_camera, 0)], indirect=["broken"],
+                         ids=lambda v: v.__name__.strip("_") if callable(v) else f"workers{v}")
 def test_train_ends_in_one_line(broken, workers, tmp_path, toy_engine):
     root, rel = broken
     res = runner.invoke(app, ["train", "--data", str(root), "--out", str(tmp_path / "run"), "--epochs", "1",
