@@ -19,12 +19,46 @@ def _cv2():
     return cv2
 
 
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+JPEG_MAGIC = b"\xff\xd8"
+
+
+def check_complete(path: str | Path, what: str = "image") -> None:
+    """Raise :class:`InputError` unless ``path`` is a file whose PNG/JPEG ends where it should.
+
+    Reads the first 8 and last 32 bytes only: a PNG must end with its ``IEND`` chunk, a JPEG with
+    the end-of-image marker ``FF D9`` (trailing zero padding allowed). Truncated files fail here,
+    before a decoder prints warnings and returns a partly grey image. Other formats pass.
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+            fh.seek(0, 2)
+            size = fh.tell()
+            fh.seek(max(size - 32, 0))
+            tail = fh.read()
+    except FileNotFoundError:
+        raise InputError(path, f"{what} not found") from None
+    except IsADirectoryError:
+        raise InputError(path, f"{what} is a folder, not a file") from None
+    except OSError as exc:
+        raise InputError(path, f"cannot read {what} ({exc.strerror})") from None
+    if head.startswith(PNG_MAGIC):
+        if b"IEND" not in tail:
+            raise InputError(path, f"truncated PNG {what} (no IEND chunk at the end)")
+    elif head.startswith(JPEG_MAGIC):
+        if not tail.rstrip(b"\x00").endswith(b"\xff\xd9"):
+            raise InputError(path, f"truncated JPEG {what} (no end-of-image marker)")
+
+
+
 def _imread(path: str | Path, what: str) -> np.ndarray:
-    """``cv2.imread(path, IMREAD_UNCHANGED)``; a missing or undecodable file is an InputError
-    (checked here, so OpenCV prints no warning of its own)."""
-    if not Path(path).is_file():
-        raise InputError(path, f"{what} not found" if not Path(path).exists() else f"{what} is not a file")
+    """``cv2.imread(path, IMREAD_UNCHANGED)`` of a complete file (:func:`check_complete`); a
+    missing, truncated or undecodable file is an InputError (checked here, so OpenCV prints no
+    warning of its own)."""
     cv2 = _cv2()
+    check_complete(path, what)
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise InputError(path, f"cannot read {what} (not an image OpenCV can decode)")
@@ -32,7 +66,10 @@ def _imread(path: str | Path, what: str) -> np.ndarray:
 
 
 def read_rgb(path: str | Path) -> np.ndarray:
-    """Read a colour image (PNG/JPEG; RGBA drops alpha, grey is repeated) as (H, W, 3) uint8 RGB."""
+    """Read a colour image (PNG/JPEG; RGBA drops alpha, grey is repeated) as (H, W, 3) uint8 RGB.
+
+    Missing, truncated (:func:`check_complete`) or undecodable files raise :class:`InputError`.
+    """
     img = _imread(path, "colour image")
     if img.dtype != np.uint8:
         raise InputError(path, f"colour image must be 8-bit, got {img.dtype}")

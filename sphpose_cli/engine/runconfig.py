@@ -90,18 +90,8 @@ def default_factory() -> Factory:
 
     def make_meta(ds: BopDataset, cfg: Config) -> M.DatasetMeta:
         # The dataset is only read: keypoints come from its models/sphpose_keypoints.json when it
-        # has one with this K, else they are computed (seeded, the same every time); the file
-        # from_dataset writes lands in a temporary folder (train keeps a copy in the run folder).
-        import shutil
-        import tempfile
-
-        from sphpose_cli.model.graph.keypoints import KEYPOINTS_FILE
-
-        with tempfile.TemporaryDirectory(prefix="sphpose_kp.") as tmp:
-            path = Path(tmp) / KEYPOINTS_FILE
-            if (ds.models_dir / KEYPOINTS_FILE).is_file():
-                shutil.copyfile(ds.models_dir / KEYPOINTS_FILE, path)
-            return M.DatasetMeta.from_dataset(ds, path, num_keypoints=int(cfg.graph.num_keypoints))
+        # has one with this K, else they are computed (seeded) and travel in the run's checkpoints.
+        return M.DatasetMeta.from_dataset(ds, num_keypoints=int(cfg.graph.num_keypoints))
 
     return Factory(C.load_config, C.config_to_dict, C.config_from_dict, C.config_hash, make_meta,
                    M.DatasetMeta.from_dict, N.build_model)

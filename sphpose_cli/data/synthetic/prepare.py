@@ -35,6 +35,7 @@ from sphpose_cli.errors import InputError
 from sphpose_cli.utils.atomic import atomic_dir, removed_on_error, write_json
 from sphpose_cli.utils.progress import Progress, or_null
 
+
 GENERATOR = "sphpose-synthetic/1"
 MARKER = ".sphpose_synthetic.json"
 SPLITS = (("train_pbr", ".jpg"), ("test", ".png"))
