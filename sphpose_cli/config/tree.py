@@ -197,6 +197,9 @@ class MnistConfig(Section):
     ReLU (0: 3 lmax); pool_grid: SO(3) grid of the max-pool (0: the ReLU's grid).
     coeff_bandwidth: DH b of the fine grid the coefficients are computed on. flat_bandwidth: the
     flat CNN sees the (2b x 2b) equirectangular grid (b ≥ 2: it pools twice by 2).
+    sphere_norm: an equivariant batch norm (``SO3Norm``) after each spherical correlation;
+    sphere_schedule: the spherical model's lr schedule, ``constant`` or ``onecycle`` (both ours,
+    the mini/small profiles'; measured in docs/spherical.md).
     """
 
     SECTION = "mnist"
@@ -216,11 +219,14 @@ class MnistConfig(Section):
     pool_grid: int = 0  # SO(3) grid of the max-pool (0: the ReLU's grid)
     coeff_bandwidth: int = 32  # DH b of the fine grid the coefficients are computed on
     flat_bandwidth: int = 16  # the flat CNN sees the (2b x 2b) equirectangular grid
+    sphere_norm: bool = False  # SO3Norm after each correlation (ours; the paper names none)
+    sphere_schedule: str = "constant"  # constant | onecycle (warm-up, cosine to ~0; ours)
     seed: int = 0
 
     def __post_init__(self) -> None:
         k = self.key
         check.one_of(k("profile"), self.profile, PROFILES)
+        check.one_of(k("sphere_schedule"), self.sphere_schedule, ("constant", "onecycle"))
         check.at_least(k("lmax"), self.lmax, 1)
         for name in ("sphere_epochs", "flat_epochs", "batch", "s2_channels", "so3_channels", "coeff_bandwidth"):
             check.at_least(k(name), getattr(self, name), 1)

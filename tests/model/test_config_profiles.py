@@ -47,15 +47,24 @@ def test_profile_hashes_are_pinned():
     assert {p: config_hash(load_config(p)) for p in PROFILES} == HASHES
 
 
+#: deliberate changes since the golden (issue #13: a spherical model that learns on the CPU budget)
+MNIST_CHANGES = {
+    "mini": dict(lmax=6, sphere_epochs=16, sphere_lr=1e-2, sphere_norm=True, sphere_schedule="onecycle"),
+    "small": dict(sphere_epochs=12, sphere_lr=1e-2, sphere_norm=True, sphere_schedule="onecycle"),
+    "paper": dict(sphere_norm=False, sphere_schedule="constant"),
+}
+
+
 @pytest.mark.parametrize("profile", PROFILES)
-def test_mnist_profiles_are_unchanged(profile):
-    assert dataclasses.asdict(MnistConfig.for_profile(profile)) == GOLDEN["mnist"][profile]
+def test_mnist_profiles_are_the_golden_plus_the_named_changes(profile):
+    want = {**GOLDEN["mnist"][profile], **MNIST_CHANGES[profile]}
+    assert dataclasses.asdict(MnistConfig.for_profile(profile)) == want
 
 
 def test_mnist_defaults_are_the_papers():
     assert MnistConfig() == MnistConfig.for_profile("paper")
     unset = MnistConfig.for_profile("mini", seed=3, lmax=None, n_train=30)   # unset CLI options are None
-    assert (unset.seed, unset.lmax, unset.n_train, unset.n_test) == (3, 4, 30, 200)
+    assert (unset.seed, unset.lmax, unset.n_train, unset.n_test) == (3, 6, 30, 200)
 
 
 def test_config_imports_nothing_of_the_model():

@@ -9,7 +9,7 @@ from e3nn import o3
 
 from sphpose_cli.model.sphere.fourier import SO3Fourier, so3_dim
 from sphpose_cli.model.sphere.head import SphereStack
-from sphpose_cli.model.sphere.layers import (S2Conv, SO3Act, SO3Conv, dh_s2_grid, rotate_s2, rotate_so3,
+from sphpose_cli.model.sphere.layers import (S2Conv, SO3Act, SO3Conv, SO3Norm, dh_s2_grid, rotate_s2, rotate_so3,
                                              s2_sh)
 
 L = 4
@@ -51,6 +51,30 @@ def test_so3_conv_left_equivariant():
     Q = o3.rand_matrix()
     F = torch.randn(2, 4, so3_dim(L))
     assert _rel(conv(rotate_so3(F, Q, L)), rotate_so3(conv(F), Q, L)) < 1e-4
+
+
+def test_so3_norm_is_equivariant_and_normalises_each_channel():
+    norm = SO3Norm(3)
+    with torch.no_grad():
+        norm.bias.copy_(torch.tensor([0.5, -1.0, 2.0]))
+    Q = o3.rand_matrix()
+    F = torch.randn(4, 3, so3_dim(L)) * torch.tensor([0.01, 1.0, 30.0])[None, :, None]
+    out = norm(F)
+    assert _rel(norm(rotate_so3(F, Q, L)), rotate_so3(out, Q, L)) < 1e-5
+    # without the bias every channel has unit RMS over the batch, whatever its scale
+    centred = out.clone()
+    centred[..., 0] -= norm.bias[None, :]
+    assert torch.allclose(centred.pow(2).mean(dim=(0, 2)), torch.ones(3), atol=1e-3)  # eps 1e-8 vs 1e-4
+    # the l = 0 coefficient is the mean of the function over SO(3): the bias shifts exactly it
+    assert torch.allclose((out - centred)[..., 0], norm.bias.detach().expand(4, 3))
+    assert float((out - centred)[..., 1:].abs().max()) == 0.0
+    # eval mode uses the running RMS (one training step moves it by `momentum` toward the batch's)
+    norm = SO3Norm(3, bias=False)
+    norm(F)
+    rms = F.pow(2).mean(dim=(0, 2)).sqrt()
+    assert torch.allclose(norm.running_rms, 0.9 + 0.1 * rms, rtol=1e-5)
+    norm.eval()
+    assert torch.allclose(norm(F)[:, :, 1:], F[:, :, 1:] / norm.running_rms[None, :, None], rtol=1e-5)
 
 
 def test_polynomial_activation_is_exactly_equivariant_on_a_fine_grid():

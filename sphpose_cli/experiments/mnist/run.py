@@ -58,10 +58,11 @@ def run_mnist(out_dir: str | Path, cfg: MnistConfig, data: str | Path | None = N
                 model, epochs, lr = FlatCNN(2 * cfg.flat_bandwidth), cfg.flat_epochs, cfg.flat_lr
             else:
                 model = SphericalClassifier(cfg.lmax, cfg.s2_channels, cfg.so3_channels, cfg.act_grid,
-                                            cfg.pool_grid)
+                                            cfg.pool_grid, cfg.sphere_norm)
                 epochs, lr = cfg.sphere_epochs, cfg.sphere_lr
             x = (tr_nr if train_set == "nr" else tr_r)[name]
-            train_classifier(model, x, ytr, epochs, lr, cfg.batch, cfg.seed, tick)
+            train_classifier(model, x, ytr, epochs, lr, cfg.batch, cfg.seed, tick,
+                             cfg.sphere_schedule if name == "spherical" else "constant")
             for col, te in tests:
                 acc[col] = accuracy(model, te[name], yte)
         results[name] = {k: acc[k] for k in ("nr_nr", "r_r", "nr_r")}

@@ -170,6 +170,43 @@ class SO3Act(nn.Module):
         return (out, g) if return_grid else out
 
 
+class SO3Norm(nn.Module):
+    """Equivariant batch normalisation of SO(3) signals (ours; rotated-MNIST ``sphere_norm``).
+
+    Each channel is divided by the batch root-mean-square of its coefficients — by Parseval the
+    RMS of the function over SO(3) — times a learnable gain, and a learnable bias is added to
+    the ``l = 0`` coefficient (the constant function). Both commute with left translation
+    (``F^l -> D^l(Q) F^l`` is norm-preserving and ``D^0 = 1``), so the layer is exactly
+    equivariant. Without it the grid ReLU thresholds every signal at 0 whatever its amplitude
+    (digits differ in ink), and the correlation layers learn several times slower.
+
+    Args:
+        channels: C. bias: learn the ``l = 0`` offset (before a nonlinearity).
+        momentum: of the running RMS used in eval mode.
+    forward: (B, C, so3_dim(L)) -> (B, C, so3_dim(L)).
+    """
+
+    def __init__(self, channels: int, bias: bool = True, momentum: float = 0.1):
+        super().__init__()
+        self.gain = nn.Parameter(torch.ones(channels))
+        self.bias = nn.Parameter(torch.zeros(channels)) if bias else None
+        self.momentum = momentum
+        self.register_buffer("running_rms", torch.ones(channels))
+
+    def forward(self, F: torch.Tensor) -> torch.Tensor:
+        if self.training:
+            # + 1e-8 under the root: an all-zero channel (dead kernel) would give 0/0.
+            rms = F.pow(2).mean(dim=(0, 2)).add(1e-8).sqrt()
+            with torch.no_grad():
+                self.running_rms.lerp_(rms.detach(), self.momentum)
+        else:
+            rms = self.running_rms
+        F = F * (self.gain / rms)[None, :, None]
+        if self.bias is None:
+            return F
+        return torch.cat([F[..., :1] + self.bias[None, :, None], F[..., 1:]], dim=-1)
+
+
 def _wigner_blocks(L: int, R: torch.Tensor) -> list[torch.Tensor]:
     from e3nn import o3
 
@@ -208,5 +245,5 @@ def check_dims(x: torch.Tensor, C: int, dim: int, what: str) -> None:
         raise ValueError(f"{what}: expected (B, {C}, {dim}), got {tuple(x.shape)}")
 
 
-__all__ = ["S2Conv", "SO3Conv", "SO3Act", "s2_sh", "dh_s2_grid", "s2_dim", "so3_dim", "check_dims",
+__all__ = ["S2Conv", "SO3Conv", "SO3Act", "SO3Norm", "s2_sh", "dh_s2_grid", "s2_dim", "so3_dim", "check_dims",
            "rotate_s2", "rotate_so3"]
