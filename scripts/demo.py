@@ -28,10 +28,19 @@ ICP = RES / "icp"  # the same run inferred with `--set model.icp=true` (ICP agai
 SPHPOSE = [sys.executable, "-m", "sphpose_cli"]
 
 
-def sh(args: list[str]) -> None:
+def _arg(a) -> str:
+    """A path under the repo root as relative to it (the commands run there), so nothing the demo
+    writes or prints carries this machine's absolute paths."""
+    if isinstance(a, Path) and a.is_absolute() and a.is_relative_to(ROOT):
+        return str(a.relative_to(ROOT))
+    return str(a)
+
+
+def sh(args: list) -> None:
     """Run ``sphpose ARGS`` from the repo root; a failure stops the demo with its exit code."""
-    print("  $ sphpose " + " ".join(str(a) for a in args), flush=True)
-    rc = subprocess.call(SPHPOSE + [str(a) for a in args], cwd=ROOT)
+    argv = [_arg(a) for a in args]
+    print("  $ sphpose " + " ".join(argv), flush=True)
+    rc = subprocess.call(SPHPOSE + argv, cwd=ROOT)
     if rc != 0:
         print(f"demo: step failed (exit {rc}); rerun `make demo` to continue", flush=True)
         sys.exit(rc)
