@@ -46,6 +46,7 @@ LEGACY_KEYS: dict[str, str | None] = {
 INFERENCE_KEYS = frozenset({
     "model.refine", "model.icp", "model.oracle_masks", "model.use_depth", "model.mask_depth_band",
     "model.min_mask_px", "model.t_from_centre", "model.sampler",
+    "model.hypotheses", "model.hypothesis_nms_cells", "model.hypothesis_inlier_m",
     "graph.icp_max_corr_m", "graph.icp_max_iter", "graph.vote_bandwidth_m",
     "graph.vote_cap", "graph.vote_seeds", "graph.vote_max_iter", "graph.fit_inlier_m",
     "graph.pnp_reproj_px", "graph.pnp_max_depth_ratio", "graph.mean_depth_m", "graph.eval_seed",

@@ -48,6 +48,14 @@ class ModelConfig(Section):
         (a seeded random subset; 0 = all).
     sampler: ``poisson`` (scipy Poisson-disc, the paper's) | ``stratified`` (vectorised
         jittered-grid stand-in, ~100× faster; ``model/graph/sampling.py``).
+    hypotheses: K ≥ 1 rotation hypotheses verified by depth at inference (ours, issue #13;
+        ``model/hypotheses.py``): the spherical head's top-K distinct grid cells, each fitted by
+        ICP to the masked depth and scored against it together with the pipeline's pose; 1 = the
+        paper's pipeline (no verification). Needs depth and ``sphere.head=sphere``, else as 1.
+    hypothesis_nms_cells: two hypotheses are at least this many grid steps (``2π / sphere.grid``
+        radians each) apart, geodesically (> 0).
+    hypothesis_inlier_m: an observed depth point is explained by a pose when the transformed
+        model surface lies within this distance, metres (> 0).
     """
 
     SECTION = "model"
@@ -72,6 +80,9 @@ class ModelConfig(Section):
     min_mask_px: int = 20
     max_train_instances: int = 0
     sampler: str = "poisson"
+    hypotheses: int = 1
+    hypothesis_nms_cells: float = 2.0
+    hypothesis_inlier_m: float = 0.01
 
     def __post_init__(self) -> None:
         k = self.key
@@ -90,6 +101,9 @@ class ModelConfig(Section):
         check.positive(k("loss_points"), self.loss_points, integer=True)
         check.at_least(k("min_mask_px"), self.min_mask_px, 0)
         check.at_least(k("max_train_instances"), self.max_train_instances, 0)
+        check.at_least(k("hypotheses"), self.hypotheses, 1)
+        check.positive(k("hypothesis_nms_cells"), self.hypothesis_nms_cells)
+        check.positive(k("hypothesis_inlier_m"), self.hypothesis_inlier_m)
 
 
 @dataclass

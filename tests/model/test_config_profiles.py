@@ -17,8 +17,14 @@ from sphpose_cli.config import (LEGACY_KEYS, PROFILES, MnistConfig, config_from_
 #: config_to_dict(load_config(p)) and the MNIST experiment's configs at commit 0db6388
 GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").read_text())
 #: config_hash of each profile today: ablation caches and run keys depend on it. The values before
-#: the refactor (GOLDEN["config_hash"]) differ only because LEGACY_KEYS are no longer in the tree.
-HASHES = {"mini": "67d437c747dd", "small": "fc820932a9b7", "paper": "32ae991e27c6"}
+#: the refactor (GOLDEN["config_hash"]) differ because LEGACY_KEYS are no longer in the tree and
+#: NEW_FIELDS are.
+HASHES = {"mini": "ea8cf7f39d90", "small": "5baa0878426f", "paper": "9ab10449b5a2"}
+
+
+#: fields added since the golden, with their default in every profile (issue #13: hypotheses
+#: verified by depth; inference-time, the default 1 is the paper's pipeline)
+NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.hypothesis_inlier_m": 0.01}
 
 
 def _without_legacy(d: dict) -> dict:
@@ -29,10 +35,19 @@ def _without_legacy(d: dict) -> dict:
     return d
 
 
+def _today(golden: dict) -> dict:
+    """The golden resolved tree as today's: legacy keys gone, NEW_FIELDS at their defaults."""
+    d = _without_legacy(golden)
+    for key, value in NEW_FIELDS.items():
+        sect, name = key.split(".")
+        d[sect][name] = value
+    return d
+
+
 @pytest.mark.parametrize("profile", PROFILES)
 def test_profiles_resolve_to_the_values_before_the_refactor(profile):
     now = config_to_dict(load_config(profile))
-    assert now == _without_legacy(GOLDEN["config"][profile])
+    assert now == _today(GOLDEN["config"][profile])
     assert config_to_dict(profile_config(profile)) == now
 
 
