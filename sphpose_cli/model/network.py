@@ -18,7 +18,8 @@ predicted masks — ``model/masks.py``, or GT for oracle runs — at inference):
    ``graph/point_head.py``) → deformation and keypoint offsets, in object diameters; losses
    ``model/graph/losses.py``;
 5. voting (MeanShift) → Kabsch with depth, EPnP+RANSAC without → [ICP] → ``R_m2c, t_m2c``
-   (``model/poses.py``).
+   (``model/poses.py``); [``model.hypotheses > 1``: the head's top cells verified by depth,
+   ``model/hypotheses.py``].
 
 Variants (``cfg.model``): ``refine=false`` → coarse rotation + baseline translation;
 ``use_sphere=false`` → the baseline's rotation is the coarse one; ``target=parameter`` →
@@ -43,6 +44,7 @@ from sphpose_cli.model.graph import (GraphDecoder, PointHead, build_graph_input,
                                      keypoint_offset_targets, kp_offset_l1_loss, params_to_pose, points_in_mask,
                                      pose_point_loss, stack_graph_field, vertex_inputs)
 from sphpose_cli.model.heads import BaselineHead, GlobalContext, baseline_pose, reference_depth
+from sphpose_cli.model.hypotheses import hypothesis_rotations
 from sphpose_cli.model.masks import predicted_masks
 from sphpose_cli.model.meta import DatasetMeta
 from sphpose_cli.model.poses import final_pose
@@ -299,6 +301,8 @@ class PoseNet(nn.Module):
             last[0] = now
 
         out = self._objects(seg_out, objs, K, depth_np, np.random.default_rng(cfg.graph.eval_seed), tick)
+        if m.hypotheses > 1 and use_d and hasattr(self.rot_head, "top_cells"):
+            out["R_hyp"] = hypothesis_rotations(self.rot_head, out, cfg)  # verified in final_pose
         K_np = K.detach().cpu().double().numpy()
         for i, o in enumerate(objs):
             ci = o["cls"] - 1

@@ -1,8 +1,10 @@
 """Step 5 of the object stage (inference): from the heads of N objects to ``R_m2c, t_m2c``.
 
 Per object: keypoint voting (MeanShift) → Kabsch with depth, EPnP + RANSAC without → [ICP], or
-the direct pose of the parameter / baseline heads, and the ``model.refine=false`` variant. The
-stage's outputs ``out`` are :meth:`PoseNet._objects`'s (leading N); numpy, float64, metres.
+the direct pose of the parameter / baseline heads, and the ``model.refine=false`` variant; then,
+with ``model.hypotheses > 1`` and depth, the verification of rotation hypotheses
+(``model/hypotheses.py``). The stage's outputs ``out`` are :meth:`PoseNet._objects`'s (leading N);
+numpy, float64, metres.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import torch
 from sphpose_cli.errors import SphposeError
 from sphpose_cli.geometry.camera import depth_to_points
 from sphpose_cli.model.graph import fit_pose, fit_pose_rgb, icp, params_to_pose, points_in_mask, vote_keypoints
+from sphpose_cli.model.hypotheses import verified_pose
 
 
 def _np(x: torch.Tensor) -> np.ndarray:
@@ -33,7 +36,24 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
     network has one (trained with refine off); a network trained with refinement and
     inferred with ``--set model.refine=false`` has no baseline head, so the coarse rotation
     keeps the refined pose's object centre (only the rotation differs from the refined row).
+
+    ``out["R_hyp"]`` (per object (k, 3, 3), set by the network when ``model.hypotheses > 1``
+    and depth is used): the pose above and the hypotheses go through
+    :func:`~sphpose_cli.model.hypotheses.verified_pose` (at least 10 masked depth points, else
+    the pose above is kept).
     """
+    R, t = pipeline_pose(out, i, mask, K, depth_m, kp_model, diam_m, model_pts, cfg)
+    if "R_hyp" in out and depth_m is not None:
+        obs, _ = depth_to_points(depth_m, K, mask)
+        if len(obs) >= 10:
+            R, t, _ = verified_pose((R, t), out["R_hyp"][i], obs, model_pts, kp_model[-1], cfg,
+                                    lambda o, p, R0, t0: icp_to_depth(o, p, R0, t0, cfg.graph))
+    return R, t
+
+
+def pipeline_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.ndarray | None,
+                  kp_model: np.ndarray, diam_m: float, model_pts: np.ndarray, cfg) -> tuple[np.ndarray, np.ndarray]:
+    """The pipeline's pose (the paper's, today's output): :func:`final_pose` without ``R_hyp``."""
     if not cfg.model.refine:
         R_c = _np(out["R_coarse"][i])
         if "base_t" in out:
@@ -72,8 +92,16 @@ def refined_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np
     if icp_ok and m.icp and depth_m is not None:
         obs, _ = depth_to_points(depth_m, K, mask)
         if len(obs) >= 10:
-            # Observed → model: every depth point finds its nearest model point, so the model's
-            # hidden back side (absent from the depth) pulls nothing; then invert.
-            Ri, ti = icp(obs, model_pts, R.T, -R.T @ t, g.icp_max_corr_m, g.icp_max_iter)
-            R, t = Ri.T, -Ri.T @ ti
+            R, t = icp_to_depth(obs, model_pts, R, t, g)
     return np.asarray(R, np.float64), np.asarray(t, np.float64)
+
+
+def icp_to_depth(obs: np.ndarray, model_pts: np.ndarray, R: np.ndarray, t: np.ndarray,
+                 g) -> tuple[np.ndarray, np.ndarray]:
+    """ICP of the pose (R, t) against observed points obs (N, 3) metres camera frame, for the
+    model points (M, 3) metres model frame; ``g`` the graph config (``icp_max_corr_m``,
+    ``icp_max_iter``). Returns the refined (R_m2c (3, 3), t_m2c (3,))."""
+    # Observed → model: every depth point finds its nearest model point, so the model's
+    # hidden back side (absent from the depth) pulls nothing; then invert.
+    Ri, ti = icp(obs, model_pts, R.T, -R.T @ t, g.icp_max_corr_m, g.icp_max_iter)
+    return Ri.T, -Ri.T @ ti

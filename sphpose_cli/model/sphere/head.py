@@ -118,6 +118,22 @@ class SphericalHead(nn.Module):
         a, j, c = split_index(target, self.G)
         return (self.log_normaliser(out["coeffs"]) - self.out_grid.at_cells(out["coeffs"], a, j, c)).mean()
 
+    def grid_logits(self, out: dict) -> torch.Tensor:
+        """All grid logits (B, G^3), flat index order: the dense ones, else streamed (no grad)."""
+        if "logits" in out:
+            return out["logits"].detach()
+        F = out["coeffs"].detach()
+        with torch.no_grad():
+            parts = [self.out_grid.to_grid(F, sl) for sl in self._chunks(F.shape[0])]  # (B, G, nb, G)
+        return torch.cat(parts, dim=2).reshape(F.shape[0], -1)
+
+    def top_cells(self, out: dict, k: int, radius_rad: float) -> list[torch.Tensor]:
+        """Up to ``k`` distinct top cells per object, the argmax ``out["index"]`` first; any two
+        more than ``radius_rad`` radians apart (``model/hypotheses.py``, :func:`nms_cells`)."""
+        from sphpose_cli.model.hypotheses import nms_cells
+
+        return nms_cells(self.grid_logits(out), self.G, k, radius_rad, first=out["index"])
+
     def probabilities(self, out: dict) -> torch.Tensor:
         """Softmax over the grid (B, G^3) (needs dense logits)."""
         return out["logits"].softmax(dim=1)

@@ -1,0 +1,128 @@
+"""Rotation hypotheses verified by depth (issue #13 item 1; ours, not the paper's).
+
+A classifier over the rotation grid is multimodal where the image is ambiguous (a box and its
+flip). With ``model.hypotheses = K > 1`` and depth, inference takes the spherical head's top-K
+*distinct* grid cells (greedy non-maximum suppression on SO(3): a cell is skipped when it lies
+within ``model.hypothesis_nms_cells · 2π / sphere.grid`` radians, geodesically, of a cell
+already taken), turns each into ``R_m2c = R_ray · R_cell``, gives it the pipeline pose's object
+centre, refines it by ICP against the object's masked depth points, and keeps, among these and
+the pipeline's own pose, the one the depth explains best (:func:`depth_fitness`).
+
+Without depth (``model.use_depth=false`` or no depth image), with the MLP rotation head or
+without the spherical head, K > 1 falls back to K = 1: the pipeline's pose, unchanged.
+Numpy float64, metres, unless stated.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+
+from sphpose_cli.model.sphere.so3grid import geodesic_angle, index_to_R
+
+_CELLS: dict[int, torch.Tensor] = {}
+
+
+def cell_rotations(G: int) -> torch.Tensor:
+    """``R`` of every cell of the G³ grid, (G³, 3, 3) float64, flat index order (cached)."""
+    if G not in _CELLS:
+        _CELLS[G] = index_to_R(torch.arange(G ** 3), G)
+    return _CELLS[G]
+
+
+def nms_radius(cfg) -> float:
+    """The suppression radius, radians: ``model.hypothesis_nms_cells · 2π / sphere.grid``."""
+    return float(cfg.model.hypothesis_nms_cells) * 2.0 * math.pi / int(cfg.sphere.grid)
+
+
+def nms_cells(logits: torch.Tensor, G: int, k: int, radius_rad: float,
+              first: torch.Tensor | None = None) -> list[torch.Tensor]:
+    """Greedy non-maximum suppression on the SO(3) grid.
+
+    Args:
+        logits: (B, G³) scores of the cells (flat index ``(a G + j) G + c``).
+        k: at most this many cells per row. radius_rad: cells within this geodesic angle
+            (radians, ``<=``) of a chosen cell are suppressed.
+        first: optional (B,) long: the first pick of each row (the head's own argmax index, so
+            hypothesis 0 is exactly its coarse cell); default the row's argmax.
+    Returns:
+        per row, a (k',) long tensor of cell indices, k' <= k (fewer when the radius leaves
+        no cell), in decreasing score; any two are more than ``radius_rad`` apart.
+    """
+    cells = cell_rotations(G)
+    out = []
+    for b in range(logits.shape[0]):
+        score = logits[b].detach().to(torch.float64).cpu().clone()
+        picks = []
+        for n in range(k):
+            i = int(first[b]) if (n == 0 and first is not None) else int(score.argmax())
+            if n > 0 and not math.isfinite(float(score[i])):
+                break
+            picks.append(i)
+            score[geodesic_angle(cells[i], cells) <= radius_rad] = -math.inf
+        out.append(torch.tensor(picks, dtype=torch.long))
+    return out
+
+
+def hypothesis_rotations(rot_head, out: dict, cfg) -> list[np.ndarray]:
+    """The K hypotheses of each of the N objects of the object stage's ``out``, camera frame.
+
+    Returns:
+        per object, (k', 3, 3) float64 ``R_m2c = R_ray · R_cell`` of its top cells (see
+        :func:`nms_cells`); row 0 is the head's argmax cell (the coarse rotation).
+    """
+    cells = rot_head.top_cells(out["rot_out"], int(cfg.model.hypotheses), nms_radius(cfg))
+    grid = cell_rotations(int(cfg.sphere.grid))
+    R_ray = out["R_ray"].detach().cpu().double()
+    return [(R_ray[i] @ grid[c]).numpy() for i, c in enumerate(cells)]
+
+
+def depth_fitness(tree: cKDTree, obs: np.ndarray, R: np.ndarray, t: np.ndarray,
+                  inlier_m: float) -> tuple[float, float]:
+    """How well the pose (R, t) explains the observed points.
+
+    Args:
+        tree: KD-tree of the model's surface points (M, 3), metres, model frame.
+        obs: (N, 3) observed depth points on the object's mask, metres, camera frame.
+        R: (3, 3), t: (3,) metres, ``R_m2c, t_m2c``. inlier_m: threshold, metres.
+    Returns:
+        (fitness, rmse): fitness = the fraction of observed points whose nearest model surface
+        point, posed by (R, t), is within ``inlier_m`` metres; rmse = root mean square of those
+        inliers' distances, metres (inf without inliers). The model's hidden side costs nothing:
+        only observed points are asked to be explained.
+    """
+    d, _ = tree.query((np.asarray(obs, np.float64) - t) @ R)       # Rᵀ (obs − t): model frame
+    ok = d <= inlier_m
+    rmse = float(np.sqrt(np.mean(d[ok] ** 2))) if ok.any() else math.inf
+    return float(ok.mean()), rmse
+
+
+def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: np.ndarray,
+                  model_pts: np.ndarray, centre_m: np.ndarray, cfg, fit) -> tuple[np.ndarray, np.ndarray, int]:
+    """The best-explained of the pipeline's pose and the rotation hypotheses.
+
+    Args:
+        base: the pipeline's (R_m2c (3, 3), t_m2c (3,)), candidate 0, kept as it is.
+        R_hyp: (k, 3, 3) hypothesis rotations, camera frame. Candidate ``m + 1``: ``R_hyp[m]``
+            with ``t`` putting the model centre ``centre_m`` (3,) where the base pose puts it,
+            then ``fit(obs, model_pts, R, t)`` (ICP against the depth, ``model/poses.py``).
+        obs: (N, 3) observed masked depth points, metres, camera frame.
+        model_pts: (M, 3) model surface points, metres, model frame.
+    Returns:
+        (R_m2c, t_m2c, index of the chosen candidate): the highest :func:`depth_fitness`
+        fitness at ``model.hypothesis_inlier_m``, ties broken by the lower rmse, then by the
+        earlier candidate (the pipeline's pose first, then the head's ranking).
+    """
+    R0, t0 = base
+    centre_cam = R0 @ centre_m + t0
+    cands = [(np.asarray(R0, np.float64), np.asarray(t0, np.float64))]
+    for R in np.asarray(R_hyp, np.float64):
+        cands.append(fit(obs, model_pts, R, centre_cam - R @ centre_m))
+    tree = cKDTree(np.asarray(model_pts, np.float64))
+    keys = [depth_fitness(tree, obs, R, t, cfg.model.hypothesis_inlier_m) for R, t in cands]
+    best = max(range(len(cands)), key=lambda j: (keys[j][0], -keys[j][1], -j))
+    R, t = cands[best]
+    return np.asarray(R, np.float64), np.asarray(t, np.float64), best

@@ -1,0 +1,193 @@
+"""Rotation hypotheses verified by depth (model/hypotheses.py): NMS on the SO(3) grid, the
+depth picks the pose that explains it, K = 1 is the pipeline bit for bit, K > 1 in PoseNet."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+import sphpose_cli.model.network as network
+from sphpose_cli.config import load_config, with_inference_overrides
+from sphpose_cli.geometry.rotations import angle_between, is_rotation
+from sphpose_cli.model.hypotheses import cell_rotations, depth_fitness, nms_cells, nms_radius, verified_pose
+from sphpose_cli.model.network import build_model
+from sphpose_cli.model.poses import icp_to_depth, pipeline_pose
+from sphpose_cli.model.sphere.so3grid import geodesic_angle
+
+
+def _mug(rng, n=1500):
+    """A box (8 × 6 × 4 cm) with a handle block on its +x side: no rotation but the identity
+    maps it onto itself. (n, 3) metres, model frame."""
+    axis = rng.integers(0, 3, n)
+    p = rng.uniform(-1, 1, (n, 3))
+    p[np.arange(n), axis] = rng.choice([-1.0, 1.0], n)
+    body = p * (0.04, 0.03, 0.02)
+    handle = rng.uniform((0.04, -0.005, -0.01), (0.07, 0.005, 0.01), (n // 3, 3))
+    return np.concatenate([body, handle])
+
+
+def _scene(seed=0):
+    rng = np.random.default_rng(seed)
+    model = _mug(rng)
+    R_true = Rotation.from_euler("xyz", (0.4, -0.3, 0.9)).as_matrix()
+    t_true = np.array([0.02, -0.01, 0.5])
+    obs = _mug(np.random.default_rng(seed + 1)) @ R_true.T + t_true      # other samples of the surface
+    flip = R_true @ Rotation.from_euler("z", math.pi).as_matrix()          # handle on the other side
+    return model, R_true, t_true, obs, flip
+
+
+def test_depth_picks_the_hypothesis_that_explains_it_over_a_flipped_pipeline_pose():
+    model, R_true, t_true, obs, flip = _scene()
+    cfg = load_config("mini")
+    centre = np.zeros(3)
+    base = (flip, t_true - flip @ centre)                                   # pipeline: the 180° twin
+    R_hyp = np.stack([flip, R_true])
+
+    def no_fit(o, p, R, t):
+        return R, t
+
+    R, t, j = verified_pose(base, R_hyp, obs, model, centre, cfg, no_fit)
+    assert j == 2 and np.array_equal(R, R_true) and np.array_equal(t, t_true)
+    tree = cKDTree(model)
+    f_true = depth_fitness(tree, obs, R_true, t_true, cfg.model.hypothesis_inlier_m)[0]
+    f_flip = depth_fitness(tree, obs, flip, t_true, cfg.model.hypothesis_inlier_m)[0]
+    assert f_true > f_flip
+
+    # a grid cell is never exact: the true mode 8° off, refined by ICP, still wins
+    off = R_true @ Rotation.from_rotvec((0.1, 0.08, 0.0)).as_matrix()
+    R, t, j = verified_pose(base, np.stack([flip, off]), obs, model, centre, cfg,
+                            lambda o, p, R0, t0: icp_to_depth(o, p, R0, t0, cfg.graph))
+    assert j == 2 and angle_between(R, R_true) < angle_between(off, R_true) < angle_between(flip, R_true)
+
+
+def test_the_pipeline_pose_wins_ties_and_is_kept_unchanged():
+    model, R_true, t_true, obs, flip = _scene()
+    cfg = load_config("mini")
+    R, t, j = verified_pose((R_true, t_true), np.stack([R_true, flip]), obs, model, np.zeros(3), cfg,
+                            lambda o, p, R0, t0: (R0, t0))
+    assert j == 0 and np.array_equal(R, R_true) and np.array_equal(t, t_true)
+
+
+def test_depth_fitness_counts_points_within_the_threshold():
+    tree = cKDTree(np.array([[0.0, 0, 0], [1.0, 0, 0]]))
+    obs = np.array([[0.0, 0, 0.003], [1.0, 0, 0.004], [0.5, 0, 0]]) + (0, 0, 1.0)
+    f, rmse = depth_fitness(tree, obs, np.eye(3), np.array([0.0, 0, 1.0]), 0.01)
+    assert f == pytest.approx(2 / 3) and rmse == pytest.approx(math.sqrt((0.003 ** 2 + 0.004 ** 2) / 2))
+    assert depth_fitness(tree, obs, np.eye(3), np.array([0.0, 5, 1.0]), 0.01) == (0.0, math.inf)
+
+
+@pytest.mark.parametrize("k", [1, 4, 7])
+def test_nms_returns_distinct_cells_geodesic_gap_apart_in_score_order(k):
+    G = 10
+    cells = cell_rotations(G)
+    logits = torch.randn(3, G ** 3, generator=torch.Generator().manual_seed(k))
+    radius = 2 * 2 * math.pi / G
+    picks = nms_cells(logits, G, k, radius)
+    for b, p in enumerate(picks):
+        assert len(p) == k and p[0] == logits[b].argmax()
+        for n in range(1, k):
+            gaps = geodesic_angle(cells[p[n]], cells[p[:n]])
+            assert (gaps > radius).all()
+            # the best cell outside every earlier pick's radius
+            free = torch.stack([geodesic_angle(cells[q], cells) > radius for q in p[:n]]).all(0)
+            assert logits[b, p[n]] == logits[b][free].max()
+        assert (logits[b, p[:-1]] >= logits[b, p[1:]]).all()
+
+
+def test_nms_skips_a_neighbour_of_the_peak_and_honours_first():
+    G = 10
+    cells = cell_rotations(G)
+    ang = geodesic_angle(cells[0], cells)
+    near = int(torch.nonzero((ang > 0) & (ang < 0.3))[0])
+    far = int(ang.argmax())
+    logits = torch.zeros(1, G ** 3)
+    logits[0, 0], logits[0, near], logits[0, far] = 3.0, 2.0, 1.0
+    assert nms_cells(logits, G, 2, 0.5)[0].tolist() == [0, far]
+    small = float(ang[near]) / 2
+    assert nms_cells(logits, G, 2, small)[0].tolist() == [0, near]     # outside a smaller radius
+    assert nms_cells(logits, G, 1, 0.5, first=torch.tensor([far]))[0].tolist() == [far]
+    assert len(nms_cells(logits, G, 3, 4.0)[0]) == 1                    # π < 4: one cell covers all
+
+
+def test_nms_radius_is_cells_times_the_alpha_step():
+    cfg = load_config("mini", overrides=["sphere.grid=10", "model.hypothesis_nms_cells=1.5"])
+    assert nms_radius(cfg) == pytest.approx(1.5 * 2 * math.pi / 10)
+
+
+def test_head_top_cells_dense_and_streamed_agree(tiny):
+    torch.manual_seed(0)
+    net = build_model(tiny.config(), tiny.meta())
+    head = net.rot_head.eval()
+    with torch.no_grad():
+        out = head(torch.randn(2, tiny.config().seg.feat_channels + 1, 8, 8))
+        streamed = {k: v for k, v in out.items() if k != "logits"}
+        torch.testing.assert_close(head.grid_logits(streamed), out["logits"], rtol=0, atol=1e-5)
+        top = head.top_cells(out, 4, 0.6)
+    assert [int(c[0]) for c in top] == out["index"].tolist()
+
+
+def _predict(net, batch, depth="given"):
+    net.cfg.model.oracle_masks = True
+    d = batch["depth"] if depth == "given" else None
+    return net.predict(batch["rgb"], d, batch["K"], batch["instances"])
+
+
+@pytest.mark.parametrize("extra", [[], ["model.icp=true"], ["model.refine=false"]])
+def test_one_hypothesis_is_the_pipeline_bit_for_bit(tiny, monkeypatch, extra):
+    torch.manual_seed(0)
+    net = build_model(tiny.config(*extra), tiny.meta())
+    batch = tiny.batch()
+    assert net.cfg.model.hypotheses == 1
+    got = _predict(net, batch)
+    monkeypatch.setattr(network, "final_pose", pipeline_pose)     # the path without the feature
+    monkeypatch.setattr(network, "hypothesis_rotations", None)    # never called with K = 1
+    want = _predict(net, batch)
+    for dg, dw in zip(got[0] + got[1], want[0] + want[1]):
+        assert np.array_equal(dg.R_m2c, dw.R_m2c) and np.array_equal(dg.t_m2c, dw.t_m2c)
+        assert np.array_equal(dg.R_coarse, dw.R_coarse)
+
+
+def test_hypotheses_without_depth_fall_back_to_the_pipeline(tiny):
+    torch.manual_seed(0)
+    net = build_model(tiny.config("model.use_depth=false"), tiny.meta())
+    batch = tiny.batch()
+    one = _predict(net, batch, depth=None)
+    net.cfg = with_inference_overrides(net.cfg, ["model.hypotheses=4"])
+    four = _predict(net, batch, depth=None)
+    for a, b in zip(one[0] + one[1], four[0] + four[1]):
+        assert np.array_equal(a.R_m2c, b.R_m2c) and np.array_equal(a.t_m2c, b.t_m2c)
+
+
+def test_posenet_verifies_every_detection(tiny, monkeypatch):
+    """K = 3 in PoseNet: every detection is verified, from the pipeline's own pose (today's
+    output) and 3 top cells (row 0: the coarse rotation), and is what the verification chose."""
+    import sphpose_cli.model.poses as poses
+
+    torch.manual_seed(0)
+    net = build_model(tiny.config(), tiny.meta())
+    batch = tiny.batch()
+    base = _predict(net, batch)
+    seen = []
+    real = poses.verified_pose
+
+    def spy(base_pose, R_hyp, obs, model_pts, centre, cfg, fit):
+        res = real(base_pose, R_hyp, obs, model_pts, centre, cfg, fit)
+        seen.append((base_pose, R_hyp, res))
+        return res
+
+    monkeypatch.setattr(poses, "verified_pose", spy)
+    net.cfg = with_inference_overrides(net.cfg, ["model.hypotheses=3"])
+    dets = _predict(net, batch)
+    flat, flat_base = dets[0] + dets[1], base[0] + base[1]
+    assert len(seen) == len(flat) == 4
+    for (bp, R_hyp, (R, t, j)), d, d0 in zip(seen, flat, flat_base):
+        assert R_hyp.shape == (3, 3, 3) and np.allclose(R_hyp[0], d0.R_coarse, atol=1e-6)
+        assert np.array_equal(bp[0], d0.R_m2c) and np.array_equal(bp[1], d0.t_m2c)
+        assert np.array_equal(d.R_m2c, R) and np.array_equal(d.t_m2c, t) and is_rotation(R, 1e-6)
+        if j == 0:
+            assert np.array_equal(R, d0.R_m2c)
