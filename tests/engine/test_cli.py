@@ -45,7 +45,8 @@ class ScriptedNet(ToyPoseNet):
     """The trained stand-in's weights, but ``predict`` returns known detections that encode what
     reached the network: per image one detection per object with R = rotation about z by
     0.1·obj_id, t = (0.01·obj_id, mean of the non-zero depth in metres (-1 without depth), fx),
-    and score 0.75 when ``model.icp`` is on at predict time, else 0.25."""
+    and score 0.75 when ``model.icp`` is on at predict time, else 0.25, plus 0.01 per
+    ``model.hypotheses`` beyond one."""
 
     def __init__(self, cfg, meta):
         super().__init__(cfg, meta)
@@ -53,7 +54,7 @@ class ScriptedNet(ToyPoseNet):
 
     @torch.no_grad()
     def predict(self, rgb, depth, K, gt_instances=None):
-        score = 0.75 if self.cfg.model.icp else 0.25
+        score = (0.75 if self.cfg.model.icp else 0.25) + 0.01 * (self.cfg.model.hypotheses - 1)
         out = []
         for b in range(rgb.shape[0]):
             z = float(depth[b][depth[b] > 0].mean()) if depth is not None else -1.0
@@ -213,6 +214,12 @@ def test_infer_set_takes_inference_keys_only(trained, toy_data, tmp_path, script
     assert r.exit_code == 0, r.output
     assert [p.score for p in read_bop_csv(out)] == [0.75] * 6  # the network saw model.icp = true
     out.unlink()
+    r = runner.invoke(app, base + ["--set", "model.hypotheses=3", "--set", "model.icp=true"])
+    assert r.exit_code == 0, r.output
+    assert [p.score for p in read_bop_csv(out)] == pytest.approx([0.77] * 6)  # saw hypotheses = 3
+    out.unlink()
+    text = _err(runner.invoke(app, base + ["--set", "model.hypotheses=0"]))
+    assert "model.hypotheses must be >= 1" in text
     text = _err(runner.invoke(app, base + ["--set", "sphere.grid=60"]))
     assert "--set sphere.grid: not an inference-time key" in text
     text = _err(runner.invoke(app, base + ["--set", "model.icp"]))
