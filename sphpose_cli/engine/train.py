@@ -400,6 +400,8 @@ class _Trainer:
         val = ""
         if ev.get("val_add_s_auc") is not None:
             val = f"  val ADD-S AUC {ev['val_adds_auc']:.1f}  ADD(-S) AUC {ev['val_add_s_auc']:.1f}"
+            if ev.get("rot_coarse_med_deg") is not None:
+                val += f"  R_coarse median {ev['rot_coarse_med_deg']:.1f}°"
             val += "  (best)" if is_best else ""
         self.progress.message(f"epoch {ev['epoch']}: loss {ev.get('loss', float('nan')):.4f}{val}")
         return "epoch_done"

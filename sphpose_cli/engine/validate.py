@@ -1,8 +1,12 @@
-"""Validation during training: which frames, and scoring them with the evaluator.
+"""Validation during training: which frames, scoring them with the evaluator, and the rotation
+head's own metric.
 
 Frames: the dataset's ``val`` role when it has one; otherwise a fixed, seeded hold-out of the
 training frames (``VAL_HOLDOUT`` of them, at most a fifth), removed from training — never the
 test split, which the user's final table is computed on.
+
+The head's metric (issue #13 item 3): the median over the validation detections of the
+symmetry-aware geodesic error of ``R_coarse`` (:func:`coarse_rotation_errors`), degrees.
 """
 
 from __future__ import annotations
@@ -39,7 +43,9 @@ def validate(model, ds, frames: list[Frame], meta, cfg, device, out_dir: Path) -
     """Predict ``frames``, score them with the evaluator into ``out_dir``; RNG states untouched.
 
     Returns:
-        {"val_adds_auc": ALL ADD-S AUC (%), "val_add_s_auc": ALL ADD(-S) AUC (%), "val_frames": n}
+        {"val_adds_auc": ALL ADD-S AUC (%), "val_add_s_auc": ALL ADD(-S) AUC (%), "val_frames": n,
+        "rot_coarse_med_deg": median symmetry-aware error of the coarse rotation, degrees (None
+        without a detection that matches a GT instance)}
     """
     import random
 
@@ -60,4 +66,60 @@ def validate(model, ds, frames: list[Frame], meta, cfg, device, out_dir: Path) -
         np.random.set_state(np_state)
         random.setstate(py_state)
         model.train(was_training)
-    return {"val_adds_auc": scores["adds_auc"], "val_add_s_auc": scores["add_s_auc"], "val_frames": len(frames)}
+    err = coarse_rotation_errors(ds, preds)
+    return {"val_adds_auc": scores["adds_auc"], "val_add_s_auc": scores["add_s_auc"], "val_frames": len(frames),
+            "rot_coarse_med_deg": float(np.degrees(np.median(err))) if len(err) else None}
+
+
+def coarse_rotation_errors(ds, preds) -> np.ndarray:
+    """Symmetry-aware geodesic error of each detection's ``R_coarse``, radians (n,) float64.
+
+    Each detection (``engine.infer.FramePrediction``) is matched to the GT instance of its object
+    in its frame whose translation is nearest its ``t_m2c``; detections of objects absent from
+    the frame's GT are skipped. The error is :func:`symmetric_angle` with the object's
+    ``ObjectInfo`` for objects flagged symmetric (the ADD(-S) set), plain geodesic otherwise.
+    """
+    out = []
+    for fp in preds:
+        split, scene, im = fp.frame
+        gts = ds.scene_gt(split, int(scene)).get(int(im), [])
+        for d in fp.detections:
+            mine = [g for g in gts if g.obj_id == int(d.obj_id)]
+            if not mine:
+                continue
+            g = min(mine, key=lambda g: float(np.linalg.norm(g.t_m2c - np.asarray(d.t_m2c))))
+            info = ds.objects[int(d.obj_id)]
+            out.append(symmetric_angle(np.asarray(d.R_coarse, np.float64), g.R_m2c,
+                                       info.symmetries_discrete if info.symmetric else [],
+                                       info.symmetries_continuous if info.symmetric else []))
+    return np.asarray(out, np.float64)
+
+
+def symmetric_angle(R: np.ndarray, R_gt: np.ndarray, discrete: list, continuous: list) -> float:
+    """The geodesic angle (radians) from ``R`` to the nearest rotation equivalent to ``R_gt``.
+
+    Args:
+        R, R_gt: (3, 3) ``R_m2c``. discrete: BOP ``symmetries_discrete`` (4, 4) model-frame
+            transforms (their rotation part is used). continuous: BOP ``symmetries_continuous``
+            ({"axis": (3,)}, model frame).
+    The equivalent rotations are ``R_gt · S · Rot(axis, θ)`` for S in {I} ∪ discrete and every θ
+    (with a continuous axis; the minimum over θ in closed form: for ``N = (R_gt S)ᵀ R``,
+    ``max_θ tr(Rot(θ)ᵀ N) = aᵀNa + hypot(tr N − aᵀNa, ⟨[a]×, N⟩)``); two or more non-parallel
+    continuous axes (a sphere) give 0. With neither list (an object not flagged symmetric, or
+    flagged without symmetries in ``models_info.json``) it is the plain geodesic angle.
+    """
+    axes = [np.asarray(c["axis"], np.float64) / np.linalg.norm(c["axis"]) for c in continuous]
+    if any(abs(abs(float(a @ axes[0])) - 1.0) > 1e-6 for a in axes[1:]):
+        return 0.0
+    best = -np.inf
+    for S in [np.eye(4)] + [np.asarray(s, np.float64) for s in discrete]:
+        N = (R_gt @ S[:3, :3]).T @ R
+        if axes:
+            a = axes[0]
+            ana = float(a @ N @ a)
+            cross = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+            tr = ana + float(np.hypot(np.trace(N) - ana, (cross * N).sum()))
+        else:
+            tr = float(np.trace(N))
+        best = max(best, tr)
+    return float(np.arccos(np.clip((best - 1.0) / 2.0, -1.0, 1.0)))

@@ -41,6 +41,19 @@ def trained(toy_data, tmp_path, toy_engine):
     return run
 
 
+def test_train_logs_the_coarse_rotation_error(toy_data, tmp_path, toy_engine):
+    """The rotation head's own validation metric goes into metrics.jsonl and the epoch line
+    (oracle masks: the untrained stand-in finds no object of its own)."""
+    run = tmp_path / "run"
+    r = runner.invoke(app, ["train", "--data", str(toy_data), "--out", str(run), "--epochs", "1", "--workers", "0",
+                            "--set", "train.batch_size=4", "--set", "model.oracle_masks=true"])
+    assert r.exit_code == 0, r.output
+    epoch = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()
+             if json.loads(line)["event"] == "epoch"][-1]
+    assert f"R_coarse median {epoch['rot_coarse_med_deg']:.1f}°" in _out(r)
+    assert 0 < epoch["rot_coarse_med_deg"] <= 180 and epoch["val_add_s_auc"] is not None
+
+
 class ScriptedNet(ToyPoseNet):
     """The trained stand-in's weights, but ``predict`` returns known detections that encode what
     reached the network: per image one detection per object with R = rotation about z by
