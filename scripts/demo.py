@@ -25,6 +25,8 @@ RUN = ROOT / "runs" / _SUFFIX
 RES = ROOT / "results" / _SUFFIX
 PREDS = RES / "predictions.csv"
 ICP = RES / "icp"  # the same run inferred with `--set model.icp=true` (ICP against the depth)
+VERIFIED = RES / "verified"  # the same run, K rotation hypotheses verified against the depth
+HYPOTHESES = 5
 SPHPOSE = [sys.executable, "-m", "sphpose_cli"]
 
 
@@ -122,6 +124,15 @@ def steps():
         sh(["eval", "--data", DATA, "--predictions", preds, "--split", "test", "--table", "ycb", "--out", ICP,
             "--name", "sphpose mini + ICP (demo)"])
 
+    def verified():
+        preds = VERIFIED / "predictions.csv"
+        if newer(VERIFIED / "table_ycb.csv", RUN / "checkpoints" / "best.pt"):
+            return "skipped (the verified table is newer than the checkpoint)"
+        sh(["infer", "--run", RUN, "--data", DATA, "--split", "test", "--out", preds,
+            "--set", f"model.hypotheses={HYPOTHESES}", "--set", "model.icp=true"])
+        sh(["eval", "--data", DATA, "--predictions", preds, "--split", "test", "--table", "ycb", "--out", VERIFIED,
+            "--name", f"sphpose mini + {HYPOTHESES} hypotheses verified by depth (demo)"])
+
     def overlay():
         out = RES / "overlay.png"
         if newer(out, RUN / "checkpoints" / "best.pt"):
@@ -134,7 +145,9 @@ def steps():
 
     return [("render the mini synthetic dataset", prepare), ("train the mini profile", train),
             ("infer the test split", infer), ("score it (YCB-Video table)", evaluate),
-            ("the same with ICP refinement (--set model.icp=true)", icp), ("draw one overlay", overlay)]
+            ("the same with ICP refinement (--set model.icp=true)", icp),
+            (f"the same with {HYPOTHESES} rotation hypotheses verified by depth", verified),
+            ("draw one overlay", overlay)]
 
 
 def main() -> int:
@@ -160,6 +173,11 @@ def main() -> int:
         print(f"with ICP (--set model.icp=true): ALL ADD-S AUC {float(icp_all[0]):.1f}, "
               f"ADD(-S) AUC {float(icp_all[1]):.1f} "
               f"({(ICP / 'table_ycb.md').relative_to(ROOT)})")
+    ver_all = _all_row(VERIFIED / "table_ycb.csv")
+    if ver_all:
+        print(f"with {HYPOTHESES} hypotheses verified by depth (--set model.hypotheses={HYPOTHESES} "
+              f"--set model.icp=true): ALL ADD-S AUC {float(ver_all[0]):.1f}, ADD(-S) AUC {float(ver_all[1]):.1f} "
+              f"({(VERIFIED / 'table_ycb.md').relative_to(ROOT)})")
     print("step times: " + "; ".join(f"{n}: {dt:.0f} s" for n, dt, _ in timings))
     print(f"demo done in {time.perf_counter() - t_all:.0f} s — {RES.relative_to(ROOT)}/ (table_ycb.*, plots, overlay.png)")
     return 0
