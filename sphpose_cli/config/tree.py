@@ -15,6 +15,10 @@ from sphpose_cli.config.profiles import PROFILES, profile_fields
 from sphpose_cli.config.sections import DataConfig, GraphConfig, SegConfig, Section, SphereConfig
 
 
+#: ``loss.sym_target`` values
+SYM_TARGETS = ("none", "canonical", "orbit")
+
+
 @dataclass
 class ModelConfig(Section):
     """Variant switches and the assembly's knobs.
@@ -95,7 +99,16 @@ class ModelConfig(Section):
 @dataclass
 class LossConfig(Section):
     """Loss weights (PVN3D: seg 2, keypoints 1), each ≥ 0. Chamfer, keypoint and parameter losses
-    are in object diameters, the spherical loss is a cross-entropy (nats)."""
+    are in object diameters, the spherical loss is a cross-entropy (nats).
+
+    Rotation targets (ours, issue #13; defaults = the paper's: GT pose as given, one-hot CE):
+    sym_target: ``none`` | ``canonical`` (the GT pose replaced by the member of its symmetry orbit
+        whose allocentric rotation is closest to the identity, for the CE and the keypoint
+        targets) | ``orbit`` (CE over all of the orbit's cells, canonical keypoint targets);
+        ``model/symmetry.py``. sym_steps: continuous symmetries discretised to this many angles
+        for the orbit (≥ 1). sph_soft_sigma_deg: > 0: CE against a Gaussian (sigma, degrees) over
+        the geodesic distance of every cell to the target (orbit: the nearest member); 0: one-hot.
+    """
 
     SECTION = "loss"
 
@@ -104,10 +117,15 @@ class LossConfig(Section):
     w_cd: float = 1.0
     w_kp: float = 1.0
     w_param: float = 1.0
+    sym_target: str = "none"
+    sym_steps: int = 36
+    sph_soft_sigma_deg: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("w_seg", "w_sph", "w_cd", "w_kp", "w_param"):
+        for name in ("w_seg", "w_sph", "w_cd", "w_kp", "w_param", "sph_soft_sigma_deg"):
             check.at_least(self.key(name), getattr(self, name), 0, integer=False)
+        check.one_of(self.key("sym_target"), self.sym_target, SYM_TARGETS)
+        check.at_least(self.key("sym_steps"), self.sym_steps, 1)
 
 
 @dataclass

@@ -1,7 +1,8 @@
 """What the network needs to know about a dataset, saved into every checkpoint.
 
 :class:`DatasetMeta` holds the object list (class index ``c = position + 1``, 0 = background),
-names, the ADD(-S) symmetric flags, surface points (with normals) sampled from each model for
+names, the ADD(-S) symmetric flags, the models' symmetries (BOP ``symmetries_discrete`` /
+``symmetries_continuous`` in metres, for symmetry-aware training targets), surface points (with normals) sampled from each model for
 the losses, the K + 1 keypoints of the graph branch, diameters, the mean object depth (plane
 initialisation without depth) and the image size. ``to_dict``/``from_dict`` make it part of a
 checkpoint, so ``sphpose infer`` needs only the run folder.
@@ -30,6 +31,10 @@ class DatasetMeta:
     keypoints: obj_id → (K+1, 3) float32 metres, model frame (rows 0..K-1 FPS, row K centre).
     diameters_m: obj_id → diameter, metres. mean_depth_m: mean GT z of the training split.
     image_size: (W, H) pixels.
+    symmetries_discrete: obj_id → (S, 4, 4) float64 model-frame transforms ``x ↦ R x + t`` (t in
+        metres) that map the model onto itself, identity not listed (BOP's form); absent or missing
+        ids: none. symmetries_continuous: obj_id → list of {"axis": (3,) unit, "offset": (3,)
+        metres}: the model is invariant to any rotation about the line ``offset + s · axis``.
     """
 
     obj_ids: list[int]
@@ -42,6 +47,8 @@ class DatasetMeta:
     image_size: tuple[int, int]
     model_normals: dict[int, np.ndarray] | None = None
     dataset_name: str = ""
+    symmetries_discrete: dict[int, np.ndarray] | None = None
+    symmetries_continuous: dict[int, list[dict]] | None = None
 
     @property
     def num_classes(self) -> int:
@@ -61,6 +68,14 @@ class DatasetMeta:
 
     def is_symmetric(self, obj_id: int) -> bool:
         return bool(self.symmetric[self.cls_of(obj_id) - 1])
+
+    def symmetries(self, obj_id: int) -> tuple[np.ndarray, list[dict]]:
+        """The object's symmetries: discrete (S, 4, 4) float64 (t metres; S may be 0) and the
+        continuous list of {"axis", "offset" metres} (may be empty)."""
+        disc = (self.symmetries_discrete or {}).get(int(obj_id))
+        cont = (self.symmetries_continuous or {}).get(int(obj_id))
+        return (np.zeros((0, 4, 4)) if disc is None else np.asarray(disc, np.float64).reshape(-1, 4, 4),
+                list(cont or []))
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -97,7 +112,11 @@ class DatasetMeta:
                    diameters_m={i: float(ds.objects[i].diameter_m) for i in obj_ids},
                    mean_depth_m=float(ds.mean_object_depth_m()), image_size=dataset_image_size(ds),
                    model_normals=nrm if len(nrm) == len(obj_ids) else None,
-                   dataset_name=(ds.manifest.name if ds.manifest and ds.manifest.name else ds.root.name))
+                   dataset_name=(ds.manifest.name if ds.manifest and ds.manifest.name else ds.root.name),
+                   symmetries_discrete={i: np.asarray(ds.objects[i].symmetries_discrete, np.float64).reshape(-1, 4, 4)
+                                        for i in obj_ids},
+                   symmetries_continuous={i: [_continuous(s) for s in ds.objects[i].symmetries_continuous]
+                                          for i in obj_ids})
 
     # ------------------------------------------------------------------ persistence
     def to_dict(self) -> dict:
@@ -109,7 +128,11 @@ class DatasetMeta:
                 "keypoints": arr(self.keypoints),
                 "diameters_m": {str(k): float(v) for k, v in self.diameters_m.items()},
                 "mean_depth_m": float(self.mean_depth_m), "image_size": list(self.image_size),
-                "dataset_name": self.dataset_name}
+                "dataset_name": self.dataset_name,
+                "symmetries_discrete": None if self.symmetries_discrete is None else arr(self.symmetries_discrete),
+                "symmetries_continuous": None if self.symmetries_continuous is None else {
+                    str(k): [{"axis": np.asarray(s["axis"]).tolist(), "offset": np.asarray(s["offset"]).tolist()}
+                             for s in v] for k, v in self.symmetries_continuous.items()}}
 
     @classmethod
     def from_dict(cls, d: dict) -> "DatasetMeta":
@@ -122,7 +145,12 @@ class DatasetMeta:
                    diameters_m={int(k): float(v) for k, v in d["diameters_m"].items()},
                    mean_depth_m=float(d["mean_depth_m"]), image_size=tuple(int(x) for x in d["image_size"]),
                    model_normals=None if d.get("model_normals") is None else arr(d["model_normals"]),
-                   dataset_name=d.get("dataset_name", ""))
+                   dataset_name=d.get("dataset_name", ""),
+                   # absent in checkpoints before issue #13: no symmetries known (targets as given)
+                   symmetries_discrete=None if d.get("symmetries_discrete") is None else {
+                       int(k): np.asarray(v, np.float64).reshape(-1, 4, 4) for k, v in d["symmetries_discrete"].items()},
+                   symmetries_continuous=None if d.get("symmetries_continuous") is None else {
+                       int(k): [_continuous(s) for s in v] for k, v in d["symmetries_continuous"].items()})
 
     # ------------------------------------------------------------------ loss targets
     def visible_points(self, obj_id: int, R_m2c: np.ndarray, t_m2c: np.ndarray, K: np.ndarray,
@@ -135,6 +163,14 @@ class DatasetMeta:
         nrm = None if self.model_normals is None else self.model_normals[obj_id]
         return visible_surface_points(self.model_points[obj_id], nrm, R_m2c, t_m2c, K, n, rng,
                                       self.diameters_m[obj_id]).astype(np.float32)
+
+
+def _continuous(s: dict) -> dict:
+    """A continuous symmetry {"axis", "offset" metres} as float64 arrays, the axis made unit."""
+    axis = np.asarray(s["axis"], np.float64).reshape(3)
+    if not np.linalg.norm(axis) > 0:
+        raise SphposeError(f"continuous symmetry with a zero axis {axis.tolist()}")
+    return {"axis": axis / np.linalg.norm(axis), "offset": np.asarray(s.get("offset", np.zeros(3)), np.float64).reshape(3)}
 
 
 def sample_model_surface(mesh, n: int, seed: int) -> tuple[np.ndarray, np.ndarray | None]:

@@ -48,6 +48,7 @@ from sphpose_cli.model.meta import DatasetMeta
 from sphpose_cli.model.poses import final_pose
 from sphpose_cli.model.segmentation import SegmentationNet
 from sphpose_cli.model.sphere import build_rotation_head
+from sphpose_cli.model.symmetry import SymmetryGroup, group_members, symmetric_targets
 
 STAGES = ("segmentation", "spherical", "sampling_matching", "gcn", "voting_fitting")
 
@@ -107,6 +108,13 @@ class PoseNet(nn.Module):
         self.register_buffer("loss_pts", torch.tensor(np.stack(pts), dtype=torch.float32))
         self.register_buffer("diam", torch.tensor([meta.diameters_m[i] for i in ids], dtype=torch.float32))
         self.register_buffer("sym", torch.tensor(list(meta.symmetric), dtype=torch.bool))
+        # symmetry groups for loss.sym_target (plain attributes, not buffers: the state dict and
+        # checkpoints are the same whatever the target)
+        self.sym_groups = self.sym_members = None
+        if cfg.loss.sym_target != "none":
+            self.sym_groups = [SymmetryGroup.from_bop(*meta.symmetries(i)) for i in ids]
+            if cfg.loss.sym_target == "orbit":
+                self.sym_members = [group_members(gr, cfg.loss.sym_steps) for gr in self.sym_groups]
 
     # ------------------------------------------------------------------ shared object stage
     def _objects(self, seg_out: dict, objs: list[dict], K: torch.Tensor, depth_np, rng, timer=None) -> dict:
@@ -219,16 +227,26 @@ class PoseNet(nn.Module):
         return {"loss": total, **losses}
 
     def _object_losses(self, out: dict, objs: list[dict], K: torch.Tensor, rng) -> dict:
-        m = self.cfg.model
+        """Per-object losses. ``loss.sym_target`` ``canonical``/``orbit``: the rotation CE and the
+        keypoint targets use the canonical member ``(R_c, t_c)`` of the GT pose's symmetry orbit
+        (``model/symmetry.py``), ``orbit`` the CE over all of its cells; the Chamfer and
+        parameter losses keep the GT pose (both are symmetric in the object's surface / ADD-S)."""
+        m, w = self.cfg.model, self.cfg.loss
         dev, dt = out["boxes"].device, out["boxes"].dtype
         R_gt = torch.stack([torch.as_tensor(o["R"]) for o in objs]).to(dev, dt)
         t_gt = torch.stack([torch.as_tensor(o["t"]) for o in objs]).to(dev, dt)
         ci = out["cls"] - 1
         diam, sym, pts = self.diam[ci], self.sym[ci], self.loss_pts[ci]
+        R_tg, t_tg, orbit = R_gt, t_gt, None
+        if self.sym_groups is not None:
+            R_tg, t_tg, orbit = symmetric_targets(out["R_ray"], R_gt, t_gt, ci, self.sym_groups, self.sym_members)
         res = {}
         if self.rot_head is not None:
-            R_allo = out["R_ray"].transpose(1, 2) @ R_gt
-            res["loss_sph"] = self.rot_head.loss(out["rot_out"], R_allo)
+            R_allo = out["R_ray"].transpose(1, 2) @ R_tg
+            if orbit is None and w.sph_soft_sigma_deg <= 0:
+                res["loss_sph"] = self.rot_head.loss(out["rot_out"], R_allo)
+            else:
+                res["loss_sph"] = self.rot_head.loss(out["rot_out"], R_allo, orbit, w.sph_soft_sigma_deg)
         params = []
         if self.baseline is not None:
             params.append(pose_point_loss(out["base_R"], out["base_t"], R_gt, t_gt, pts, sym, diam))
@@ -238,7 +256,7 @@ class PoseNet(nn.Module):
             tgt = np.stack([self.meta.visible_points(o["obj_id"], _np(R_gt[i]), _np(t_gt[i]), _np(out["K"][i]),
                                                      m.chamfer_points, rng) for i, o in enumerate(objs)])
             res["loss_cd"] = (chamfer_distance(verts, torch.as_tensor(tgt, device=dev, dtype=dt)) / diam).mean()
-            kp_cam = self.kp_model[ci] @ R_gt.transpose(1, 2) + t_gt[:, None]                # (N, K+1, 3)
+            kp_cam = self.kp_model[ci] @ R_tg.transpose(1, 2) + t_tg[:, None]                # (N, K+1, 3)
             kt = keypoint_offset_targets(verts, kp_cam) / diam[:, None, None, None]
             lab = np.stack([points_in_mask(uv, o["mask"]) for uv, o in zip(_np(h["uv"]), objs)])
             res["loss_kp"] = kp_offset_l1_loss(h["kp_offsets"], kt.clamp(-m.kp_clamp, m.kp_clamp),

@@ -6,14 +6,19 @@
   frame), ``"point_feat"`` (what :meth:`sample_points` reads), and for the sphere head
   ``"coeffs"`` (B, so3_dim) band-limited output, ``"index"`` (B,) argmax cell and ``"logits"``
   (B, G^3) when ``B * G^3 <= cfg.max_dense_logits`` (else streamed, never materialised);
-- ``loss(out, R_gt (B, 3, 3)) -> scalar``: sphere: the paper's L_s (eq. 9), cross-entropy of
-  the softmax over the grid at the cell nearest to ``R_gt``; mlp: mean squared Frobenius
-  distance ``|R - R_gt|_F^2 = 4 (1 - cos angle)``;
+- ``loss(out, R_gt (B, 3, 3), orbit=None, sigma_deg=0) -> scalar``: sphere: the paper's L_s
+  (eq. 9), cross-entropy of the softmax over the grid at the cell nearest to ``R_gt``; with
+  ``orbit`` (B, M, 3, 3) the probability mass of all of the orbit's cells; with ``sigma_deg > 0``
+  the cross-entropy against a Gaussian over the geodesic distance to the target(s)
+  (``loss.sym_target``, ``loss.sph_soft_sigma_deg``); mlp: mean squared Frobenius distance
+  ``|R - R_gt|_F^2 = 4 (1 - cos angle)``, with ``orbit`` its minimum over the members;
 - ``sample_points(out, uv (B, P, 2) crop coords in [-1, 1]) -> (B, P, out_channels)``;
 - ``out_channels``.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 from torch import nn
@@ -25,7 +30,7 @@ from sphpose_cli.geometry.torch_rotations import rot6d_to_R
 from sphpose_cli.model.sphere.fourier import SO3Fourier
 from sphpose_cli.model.sphere.layers import S2Conv, SO3Act, SO3Conv
 from sphpose_cli.model.sphere.projection import HemisphereProjection, sample_alpha_beta_map, uv_to_sphere
-from sphpose_cli.model.sphere.so3grid import R_to_index, index_to_R, split_index
+from sphpose_cli.model.sphere.so3grid import R_to_index, index_to_R, orbit_cell_mask, soft_targets, split_index
 
 
 class SphereStack(nn.Module):
@@ -110,13 +115,48 @@ class SphericalHead(nn.Module):
                             use_reentrant=False) for sl in self._chunks(F.shape[0])]
         return torch.stack(parts, dim=1).logsumexp(dim=1)
 
-    def loss(self, out: dict, R_gt: torch.Tensor) -> torch.Tensor:
-        """Paper eq. 9: ``-log softmax(logits)[nearest cell to R_gt]``, mean over the batch."""
-        target = R_to_index(R_gt.detach(), self.G).to(out["coeffs"].device)
+    def _grid_reduce(self, F: torch.Tensor, fn) -> torch.Tensor:
+        """``fn(values (B, G, nb, G), beta slice) -> (B,)`` per beta chunk, stacked: (B, chunks)
+        (checkpointed like :meth:`log_normaliser`: the grid is never held at once)."""
+        return torch.stack([checkpoint(lambda x, s=sl: fn(self.out_grid.to_grid(x, s), s), F, use_reentrant=False)
+                            for sl in self._chunks(F.shape[0])], dim=1)
+
+    def loss(self, out: dict, R_gt: torch.Tensor, orbit: torch.Tensor | None = None,
+             sigma_deg: float = 0.0) -> torch.Tensor:
+        """Cross-entropy of the grid softmax ``p = softmax(f)`` (B, G^3), mean over the batch.
+
+        - default (``orbit`` None, ``sigma_deg`` 0): paper eq. 9, ``-log p[i*]`` with ``i*`` the
+          cell nearest to ``R_gt`` (B, 3, 3);
+        - ``orbit`` (B, M, 3, 3), the allocentric rotations of the orbit's members: ``-log
+          sum_{i in O} p_i = logsumexp_all f - logsumexp_{i in O} f``, O the set of the
+          members' nearest cells (the probability mass of the whole orbit);
+        - ``sigma_deg > 0``: ``-sum_i q_i log p_i = logsumexp f - sum_i q_i f_i`` with ``q`` the
+          Gaussian over the geodesic distance of every cell to ``R_gt`` or, with ``orbit``, to
+          the nearest member (:func:`~sphpose_cli.model.sphere.so3grid.soft_targets`).
+        """
+        F = out["coeffs"]
+        if orbit is None and sigma_deg <= 0:
+            target = R_to_index(R_gt.detach(), self.G).to(F.device)
+            if "logits" in out:
+                return Fn.cross_entropy(out["logits"], target)
+            a, j, c = split_index(target, self.G)
+            return (self.log_normaliser(F) - self.out_grid.at_cells(F, a, j, c)).mean()
+        targets = R_gt[:, None] if orbit is None else orbit
+        G, B = self.G, F.shape[0]
+        if sigma_deg > 0:
+            q = soft_targets(targets, G, math.radians(sigma_deg)).to(F.device, F.dtype)
+            if "logits" in out:
+                return -(q * Fn.log_softmax(out["logits"], dim=1)).sum(dim=1).mean()
+            q4 = q.reshape(B, G, G, G)
+            qf = self._grid_reduce(F, lambda v, s: (v * q4[:, :, s]).flatten(1).sum(1)).sum(dim=1)
+            return (self.log_normaliser(F) - qf).mean()
+        mask = orbit_cell_mask(targets, G).to(F.device)
         if "logits" in out:
-            return Fn.cross_entropy(out["logits"], target)
-        a, j, c = split_index(target, self.G)
-        return (self.log_normaliser(out["coeffs"]) - self.out_grid.at_cells(out["coeffs"], a, j, c)).mean()
+            lg = out["logits"]
+            return (lg.logsumexp(dim=1) - lg.masked_fill(~mask, -math.inf).logsumexp(dim=1)).mean()
+        m4 = mask.reshape(B, G, G, G)
+        lo = self._grid_reduce(F, lambda v, s: v.masked_fill(~m4[:, :, s], -math.inf).flatten(1).logsumexp(1))
+        return (self.log_normaliser(F) - lo.logsumexp(dim=1)).mean()
 
     def probabilities(self, out: dict) -> torch.Tensor:
         """Softmax over the grid (B, G^3) (needs dense logits)."""
@@ -152,9 +192,14 @@ class MLPHead(nn.Module):
         pooled = torch.cat([x.mean(dim=(2, 3)), x.amax(dim=(2, 3))], dim=1)
         return {"R": rot6d_to_R(self.mlp(pooled)), "point_feat": x}
 
-    def loss(self, out: dict, R_gt: torch.Tensor) -> torch.Tensor:
-        """Mean squared Frobenius distance ``|R - R_gt|_F^2`` (= 4 (1 - cos angle))."""
-        return ((out["R"] - R_gt.to(out["R"])) ** 2).sum(dim=(1, 2)).mean()
+    def loss(self, out: dict, R_gt: torch.Tensor, orbit: torch.Tensor | None = None,
+             sigma_deg: float = 0.0) -> torch.Tensor:
+        """Mean squared Frobenius distance ``|R - R_gt|_F^2`` (= 4 (1 - cos angle)); with ``orbit``
+        (B, M, 3, 3) its minimum over the members ``min_m |R - R_m|_F^2``. ``sigma_deg``: unused
+        (soft targets are a classifier's)."""
+        if orbit is None:
+            return ((out["R"] - R_gt.to(out["R"])) ** 2).sum(dim=(1, 2)).mean()
+        return ((out["R"][:, None] - orbit.to(out["R"])) ** 2).sum(dim=(2, 3)).amin(dim=1).mean()
 
     def sample_points(self, out: dict, uv: torch.Tensor) -> torch.Tensor:
         """Projected CNN features at crop points: uv (B, P, 2) -> (B, P, out_channels)."""

@@ -119,3 +119,50 @@ def geodesic_angle(R_a: torch.Tensor, R_b: torch.Tensor) -> torch.Tensor:
     tr = (R_a * R_b).sum(dim=(-1, -2))
     # clamp: rounding can push |cos| a hair past 1, where acos is NaN
     return torch.acos(((tr - 1) / 2).clamp(-1.0, 1.0))
+
+
+_GRID_CACHE: dict[int, torch.Tensor] = {}
+
+
+def grid_rotations(G: int) -> torch.Tensor:
+    """``R_m2c`` of every cell, (G^3, 3, 3) float64, flat-index order (cached per G)."""
+    if G not in _GRID_CACHE:
+        _GRID_CACHE[G] = index_to_R(torch.arange(G ** 3), G)
+    return _GRID_CACHE[G]
+
+
+def soft_targets(R_targets: torch.Tensor, G: int, sigma: float, chunk: int = 1 << 22) -> torch.Tensor:
+    """Gaussian target distribution over the grid around one rotation or a set (an orbit).
+
+    ``q_i = exp(-d_i^2 / (2 sigma^2)) / sum_i' exp(-d_i'^2 / (2 sigma^2))`` with ``d_i`` the
+    geodesic angle from cell ``i`` to the nearest target: ``d_i = min_m acos((tr(g_i^T R_m) - 1)
+    / 2) = acos((max_m tr(g_i^T R_m) - 1) / 2)``, where ``tr(g_i^T R_m)`` is the dot product of
+    the flattened matrices, so all G^3 x M traces are one matmul. Normalised as a softmax of
+    ``-d^2 / (2 sigma^2)`` (the nearest cell's weight is 1 before normalising), so sigma -> 0
+    tends to the one-hot of the nearest cell instead of underflowing.
+
+    Args:
+        R_targets: (B, M, 3, 3) target rotations (camera-frame convention of the cells), M ≥ 1.
+        G: grid size. sigma: radians, > 0.
+        chunk: bound on B_chunk * M * G^3 trace values evaluated at once.
+    Returns:
+        (B, G^3) float64, rows summing to 1.
+    """
+    cells = grid_rotations(G).reshape(-1, 9)                                  # (G^3, 9)
+    B, M = R_targets.shape[:2]
+    flat = R_targets.detach().to("cpu", torch.float64).reshape(B, M, 9)
+    step = max(1, chunk // max(1, M * cells.shape[0]))
+    out = []
+    for b0 in range(0, B, step):
+        tr = (flat[b0:b0 + step] @ cells.T).amax(dim=1)                       # (b, G^3)
+        d = torch.acos(((tr - 1) / 2).clamp(-1.0, 1.0))
+        out.append(torch.softmax(-d * d / (2 * sigma * sigma), dim=1))
+    return torch.cat(out)
+
+
+def orbit_cell_mask(R_targets: torch.Tensor, G: int) -> torch.Tensor:
+    """Cells of a set of rotations: (B, M, 3, 3) -> (B, G^3) bool, True at each member's nearest
+    cell (:func:`R_to_index`; members sharing a cell mark it once)."""
+    B, M = R_targets.shape[:2]
+    idx = R_to_index(R_targets.reshape(B * M, 3, 3), G).reshape(B, M)
+    return torch.zeros(B, G ** 3, dtype=torch.bool).scatter_(1, idx, True)
