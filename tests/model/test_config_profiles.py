@@ -18,7 +18,11 @@ from sphpose_cli.config import (LEGACY_KEYS, PROFILES, MnistConfig, config_from_
 GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").read_text())
 #: config_hash of each profile today: ablation caches and run keys depend on it. The values before
 #: the refactor (GOLDEN["config_hash"]) differ only because LEGACY_KEYS are no longer in the tree.
-HASHES = {"mini": "67d437c747dd", "small": "fc820932a9b7", "paper": "32ae991e27c6"}
+#: Issue #13 item 3 added the loss.sym_target / sym_steps / sph_soft_sigma_deg fields (defaults =
+#: the paper's loss): hashes before them were mini 67d437c747dd, small fc820932a9b7, paper 32ae991e27c6.
+HASHES = {"mini": "a90ab0e7aa70", "small": "752b108ebc40", "paper": "945155d9fb4d"}
+#: fields added since the golden, with the value every profile resolves to (section -> {name: value})
+NEW_FIELDS = {"loss": {"sym_target": "none", "sym_steps": 36, "sph_soft_sigma_deg": 0.0}}
 
 
 def _without_legacy(d: dict) -> dict:
@@ -26,6 +30,8 @@ def _without_legacy(d: dict) -> dict:
     for key in LEGACY_KEYS:
         sect, name = key.split(".")
         del d[sect][name]
+    for sect, fields in NEW_FIELDS.items():
+        d[sect].update(fields)
     return d
 
 
