@@ -194,3 +194,19 @@ def symmetric_targets(R_ray: torch.Tensor, R_gt: torch.Tensor, t_gt: torch.Tenso
     if not changed:
         return R_gt, t_gt, orbit
     return R_can.to(R_gt.device, dt), t_can.to(R_gt.device, dt), orbit
+
+
+def symmetric_angle(R_pred: torch.Tensor, R_gt: torch.Tensor, g: SymmetryGroup) -> torch.Tensor:
+    """Symmetry-aware geodesic error ``min_k angle(R_pred, R_gt R_k)`` (radians), exact over a
+    continuous group: with ``A = R_predᵀ R_gt``, ``max_k tr(A R_k)`` is
+    :func:`canonical_transforms`' maximum, and ``angle = acos((tr − 1) / 2)``.
+
+    Args:
+        R_pred, R_gt: (B, 3, 3) rotations (the same frame). g: the object's group.
+    Returns:
+        (B,) float64 radians.
+    """
+    A = R_pred.detach().double().cpu().transpose(1, 2) @ R_gt.detach().double().cpu()
+    Rk, _ = canonical_transforms(A, g)
+    tr = (A @ Rk).diagonal(dim1=-2, dim2=-1).sum(-1)
+    return torch.acos(((tr - 1) / 2).clamp(-1.0, 1.0))

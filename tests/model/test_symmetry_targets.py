@@ -289,3 +289,16 @@ def test_bop_offsets_in_mm_reach_the_meta_in_metres(tmp_path):
     m = DatasetMeta.from_dataset(BopDataset(root), num_keypoints=4, num_points=50)
     disc, cont = m.symmetries(2)
     assert np.allclose(cont[0]["offset"], [0.01, 0, 0]) and np.isclose(disc[0, 0, 3], 0.02)
+
+
+def test_symmetric_angle_is_zero_on_the_orbit_and_the_plain_angle_without_symmetry():
+    from sphpose_cli.model.symmetry import symmetric_angle
+
+    cyl = SymmetryGroup.from_bop(np.zeros((0, 4, 4)), [{"axis": [0, 0, 1], "offset": [0, 0, 0]}])
+    R = _rand(3, 9)
+    assert torch.allclose(symmetric_angle(R @ _rz(1.234), R, cyl), torch.zeros(3, dtype=torch.float64), atol=1e-6)
+    # 30° about x off the orbit stays 30° whatever the rotation about the axis
+    Rx = axis_rotation(torch.tensor([1.0, 0, 0], dtype=torch.float64), torch.tensor(math.radians(30), dtype=torch.float64))
+    assert torch.allclose(symmetric_angle(R @ Rx @ _rz(2.0), R, cyl), torch.full((3,), math.radians(30), dtype=torch.float64))
+    none = SymmetryGroup.from_bop(np.zeros((0, 4, 4)), [])
+    assert torch.allclose(symmetric_angle(R @ _rz(1.0), R, none), torch.ones(3, dtype=torch.float64))
