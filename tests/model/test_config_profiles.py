@@ -18,13 +18,15 @@ from sphpose_cli.config import (LEGACY_KEYS, PROFILES, MnistConfig, config_from_
 GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").read_text())
 #: config_hash of each profile today: ablation caches and run keys depend on it. The values before
 #: the refactor (GOLDEN["config_hash"]) differ because LEGACY_KEYS are no longer in the tree and
-#: NEW_FIELDS are.
-HASHES = {"mini": "ea8cf7f39d90", "small": "5baa0878426f", "paper": "9ab10449b5a2"}
+#: NEW_FIELDS are (before NEW_FIELDS: mini 67d437c747dd, small fc820932a9b7, paper 32ae991e27c6).
+HASHES = {"mini": "b6bb765e4d25", "small": "fa59334e5506", "paper": "d8eb618b2ecc"}
 
 
 #: fields added since the golden, with their default in every profile (issue #13: hypotheses
-#: verified by depth; inference-time, the default 1 is the paper's pipeline)
-NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.hypothesis_inlier_m": 0.01}
+#: verified by depth, inference-time, 1 = the paper's pipeline; symmetry-aware / soft rotation
+#: targets, "none" / 0 = the paper's loss)
+NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.hypothesis_inlier_m": 0.01,
+              "loss.sym_target": "none", "loss.sym_steps": 36, "loss.sph_soft_sigma_deg": 0.0}
 
 
 def _without_legacy(d: dict) -> dict:
