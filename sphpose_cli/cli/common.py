@@ -147,7 +147,8 @@ class RichProgress:
     def message(self, text: str) -> None:
         if not self.enabled:
             return
-        (self.bar.console if self.bar is not None else console).print(text, markup=False, highlight=False)
+        (self.bar.console if self.bar is not None else console).print(text, markup=False, highlight=False,
+                                                                       soft_wrap=True)
 
     def close(self) -> None:
         if self.bar is not None:

@@ -11,7 +11,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from sphpose_cli.cli.common import DataOpt, OutOpt, command, console, err_console
+from sphpose_cli.cli.common import DataOpt, OutOpt, RichProgress, command, console, err_console
 from sphpose_cli.cli.main import app
 
 
@@ -39,8 +39,9 @@ def eval_cmd(
     --out is the output folder (errors.csv, table_*.csv/.md/.tex, plots/, summary.json)."""
     from sphpose_cli.eval.run import run_eval
 
-    summary = run_eval(data, predictions, fmt=fmt, split=split, targets=targets, table=table, out_dir=out,
-                       name=name, rois=rois, icp=posecnn_icp, plots=plots)
+    with RichProgress(unit="instances", transient=True) as progress:
+        summary = run_eval(data, predictions, fmt=fmt, split=split, targets=targets, table=table, out_dir=out,
+                           name=name, rois=rois, icp=posecnn_icp, plots=plots, progress=progress)
     print_summary(summary)
 
 

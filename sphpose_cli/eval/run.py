@@ -25,6 +25,8 @@ from sphpose_cli.eval.predictions import PosePrediction, read_bop_csv
 from sphpose_cli.eval.scoring import compute_errors, errors_csv_text, read_errors_csv
 from sphpose_cli.eval.tables import make_table, object_specs, table_csv_text
 from sphpose_cli.eval.targets import Targets, load_targets
+from sphpose_cli.utils.atomic import check_output_dir
+from sphpose_cli.utils.progress import Progress
 
 FORMATS = ("bop", "posecnn", "densefusion", "errors")
 TABLES = ("ycb", "linemod")
@@ -100,7 +102,7 @@ def warnings_of(stats: dict, found: int, instances: int) -> list[str]:
 def run_eval(data: str | Path | BopDataset, predictions: str | Path | Sequence[PosePrediction], fmt: str = "bop",
              split: str = "test", targets: str | Path | None = None, table: str = "ycb",
              out_dir: str | Path = "eval_out", name: str | None = None, rois: str | Path | None = None,
-             icp: bool = False, plots: bool = True) -> dict:
+             icp: bool = False, plots: bool = True, progress: Progress | None = None) -> dict:
     """Score predictions on a BOP dataset split and write the evaluation folder.
 
     Args:
@@ -117,6 +119,7 @@ def run_eval(data: str | Path | BopDataset, predictions: str | Path | Sequence[P
         rois: PoseCNN results folder giving the classes of DenseFusion rows.
         icp: PoseCNN: read ``poses_icp`` instead of ``poses``.
         plots: write the PNG curves.
+        progress: :class:`~sphpose_cli.utils.progress.Progress` of the scoring (stage ``score``).
     Returns:
         the summary dict (also written as ``summary.json``).
     """
@@ -125,6 +128,7 @@ def run_eval(data: str | Path | BopDataset, predictions: str | Path | Sequence[P
         raise SphposeError(f"unknown --format {fmt!r} (one of {', '.join(FORMATS)})")
     if table not in TABLES:
         raise SphposeError(f"unknown --table {table!r} (one of {', '.join(TABLES)})")
+    check_output_dir(out_dir)            # an --out that is (or lies below) a file: refused before scoring
     ds = data if isinstance(data, BopDataset) else BopDataset(data)
     frames_in_split = set(ds.frames(split))
     tg = load_targets(targets, frames_in_split, ds.obj_ids) if targets is not None else None
@@ -134,7 +138,7 @@ def run_eval(data: str | Path | BopDataset, predictions: str | Path | Sequence[P
         rows = read_errors_csv(predictions, ds.obj_ids)
     else:
         preds, stats = load_predictions(ds, predictions, fmt, split, tg, rois, icp, frames_in_split)
-        rows = compute_errors(ds, preds, split, tg)
+        rows = compute_errors(ds, preds, split, tg, progress=progress)
     label = name or (Path(predictions).stem if isinstance(predictions, (str, Path)) else "sphpose")
     objects = object_specs(ds)
     t_score = time.perf_counter() - t0

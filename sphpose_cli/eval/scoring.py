@@ -28,6 +28,7 @@ from sphpose_cli.eval.metrics import PointIndex, add_batch, adi_batch, re_deg, t
 from sphpose_cli.eval.predictions import PosePrediction, best_per_key
 from sphpose_cli.eval.targets import Targets
 from sphpose_cli.utils.atomic import write_text
+from sphpose_cli.utils.progress import Progress, or_null
 
 ERROR_COLUMNS = ("scene_id", "im_id", "obj_id", "object", "found", "add_m", "adds_m", "re_deg", "te_m")
 
@@ -64,7 +65,7 @@ def gt_instances(ds: BopDataset, split: str, targets: Targets | None = None) -> 
 
 def compute_errors(ds: BopDataset, preds: Iterable[PosePrediction], split: str = "test",
                    targets: Targets | None = None, backend: str = "auto",
-                   threads: int | None = None) -> list[ErrorRow]:
+                   threads: int | None = None, progress: Progress | None = None) -> list[ErrorRow]:
     """Errors of every GT instance of ``split`` (or of ``targets``), batched per object.
 
     Args:
@@ -74,6 +75,8 @@ def compute_errors(ds: BopDataset, preds: Iterable[PosePrediction], split: str =
         targets: optional :class:`Targets` selection.
         backend: nearest-neighbour backend for ADD-S (:class:`PointIndex`).
         threads: ADD-S query threads (default: every core; the result does not depend on it).
+        progress: :class:`~sphpose_cli.utils.progress.Progress`; stage ``score``, one unit per
+            matched GT instance, advanced once per object.
     Returns:
         one :class:`ErrorRow` per GT instance, in :func:`gt_instances` order.
     """
@@ -85,6 +88,8 @@ def compute_errors(ds: BopDataset, preds: Iterable[PosePrediction], split: str =
     for k, (s, i, o, _, _) in enumerate(inst):
         if (s, i, o) in best:
             by_obj[o].append(k)
+    bar = or_null(progress)
+    bar.start(sum(map(len, by_obj.values())), "score")
     for o, ks in by_obj.items():
         pts = ds.model_points(o)
         R_g = np.stack([inst[k][3] for k in ks])
@@ -98,6 +103,7 @@ def compute_errors(ds: BopDataset, preds: Iterable[PosePrediction], split: str =
         for j, k in enumerate(ks):
             row = rows[k]
             row.found, row.add_m, row.adds_m, row.re_deg, row.te_m = True, *map(_finite_or_inf, (a[j], s_[j], r[j], d[j]))
+        bar.advance(len(ks), status=rows[ks[0]].object)
     _resolve_duplicates(rows, set(ds.symmetric_obj_ids))
     return rows
 

@@ -165,3 +165,38 @@ def test_subprocess_module_entry_and_no_torch(toy_root, preds_csv, tmp_path):
                           "--table", "ycb", "--out", str(tmp_path / "o2")], capture_output=True, text=True, env=env,
                          cwd=ROOT, timeout=120)
     assert res.stdout.strip().splitlines()[-1] == "NO_TORCH 0", res.stdout + res.stderr
+
+
+@pytest.mark.parametrize("where", ["file", "below_file"])
+def test_out_that_is_a_file_is_refused_before_scoring(toy_root, preds_csv, tmp_path, monkeypatch, where):
+    import sphpose_cli.eval.run as run_mod
+
+    def no_scoring(*a, **k):
+        raise AssertionError("scored before checking --out")
+
+    monkeypatch.setattr(run_mod, "compute_errors", no_scoring)
+    monkeypatch.setattr(run_mod, "BopDataset", no_scoring)
+    blocker = tmp_path / "taken"
+    blocker.write_text("keep me\n")
+    out = blocker if where == "file" else blocker / "sub" / "out"
+    before = sorted(p.name for p in tmp_path.iterdir())
+    res = _eval("--data", toy_root, "--predictions", preds_csv, "--table", "ycb", "--out", out)
+    assert res.exit_code == 2, res.output
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("sphpose: error: ") and "taken" in lines[0], res.stderr
+    assert "existing file" in lines[0] or "is a file" in lines[0]
+    assert "Traceback" not in res.output
+    assert blocker.read_text() == "keep me\n" and sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_eval_reports_scoring_progress(toy, preds_csv, tmp_path):
+    from sphpose_cli.eval.run import run_eval
+    from tests.progress_log import ProgressLog
+
+    log = ProgressLog()
+    summary = run_eval(toy, preds_csv, table="ycb", out_dir=tmp_path / "out", plots=False, progress=log)
+    starts = log.of("start")
+    assert [s[2] for s in starts] == ["score"] and starts[0][1] == summary["found"] == 17
+    assert log.done_per_stage() == {"score": 17}
+    assert len(log.of("advance")) == 3                                 # one per object
+    assert {a[2] for a in log.of("advance")} == {"toy_box", "toy_cylinder", "toy_lshape"}

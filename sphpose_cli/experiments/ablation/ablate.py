@@ -32,6 +32,7 @@ from sphpose_cli.experiments.ablation.runner import (CommandRunner, RunResult, d
 from sphpose_cli.experiments.ablation.suites import SUITES, resolve_suites
 from sphpose_cli.experiments.ablation.tables import Footer
 from sphpose_cli.utils.atomic import write_json
+from sphpose_cli.utils.progress import Progress, or_null
 
 MNIST_MARKER = "ablation_mnist.json"
 
@@ -259,14 +260,18 @@ def dry_run_lines(tasks: list[L.SweepTask], states: dict[str, RunState], opts: A
 
 def run_ablations(opts: AblateOptions, *, sphpose: list[str] | None = None,
                   runner: CommandRunner = subprocess_runner, backend: ConfigBackend | None = None,
-                  probe: HelpProbe = subprocess_help, log: Callable[[str], None] = print) -> AblateReport:
+                  probe: HelpProbe = subprocess_help, progress: Progress | None = None) -> AblateReport:
     """Run the suites of ``opts`` (or report, print, collect) and write their tables under ``opts.out``.
+
+    Every status line (a run done, a job submitted, the ``--status`` table) goes to
+    ``progress.message`` (:class:`~sphpose_cli.utils.progress.Progress`; None: nowhere).
 
     Tables are written even when some runs fail (their rows say so) — except a table whose rows
     all failed, which is left as it was; a failure then raises :class:`SphposeError` naming the
     failed rows, after everything else is done.
     """
     t0 = time.monotonic()
+    log = or_null(progress).message
     try:
         suites = [s for name in opts.suites for s in resolve_suites(name)]
     except ValueError as exc:

@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Callable
-
 import torch
 
 from sphpose_cli.experiments.mnist.config import MnistConfig
@@ -18,36 +16,38 @@ from sphpose_cli.experiments.mnist.inputs import load_digits, make_inputs
 from sphpose_cli.experiments.mnist.models import FlatCNN, SphericalClassifier
 from sphpose_cli.experiments.mnist.tables import write_tables
 from sphpose_cli.experiments.mnist.train import accuracy, train_classifier
-
-Progress = Callable[[str, int, int], None]
+from sphpose_cli.utils.progress import Progress, or_null
 
 
 def run_mnist(out_dir: str | Path, cfg: MnistConfig, data: str | Path | None = None,
               progress: Progress | None = None, command: str | None = None) -> dict[str, dict[str, float]]:
     """Run the experiment and write ``table_mnist.csv`` / ``table_mnist.md`` into ``out_dir``.
 
-    ``progress(what, done, total)`` is called after every step; ``command`` (the command line)
-    goes into the Markdown footer.
+    ``progress`` (:class:`~sphpose_cli.utils.progress.Progress`) gets two stages: ``project``
+    (the four input sets) and ``train`` (one unit per optimiser step of the four trainings);
+    ``command`` (the command line) goes into the Markdown footer.
 
     Returns ``{"flat": {"nr_nr", "r_r", "nr_r"}, "spherical": {...}}`` accuracies in [0, 1].
     """
     t0 = time.time()
     torch.manual_seed(cfg.seed)
     d = load_digits(data, cfg)
-    say = progress or (lambda *a: None)
-    say("projecting digits onto the sphere", 0, 1)
+    bar = or_null(progress)
+    bar.start(4, "project")
     ytr, yte = torch.from_numpy(d["train_labels"]), torch.from_numpy(d["test_labels"])
     tr_nr = make_inputs(d["train_images"], cfg, None)
+    bar.advance()
     tr_r = make_inputs(d["train_images"], cfg, cfg.seed + 1)
+    bar.advance()
     te_nr = make_inputs(d["test_images"], cfg, None)
+    bar.advance()
     te_r = make_inputs(d["test_images"], cfg, cfg.seed + 2)
+    bar.advance()
     steps_per_epoch = -(-len(ytr) // cfg.batch)
-    total = 2 * steps_per_epoch * (cfg.flat_epochs + cfg.sphere_epochs)
-    done = [0]
+    bar.start(2 * steps_per_epoch * (cfg.flat_epochs + cfg.sphere_epochs), "train")
 
     def tick() -> None:
-        done[0] += 1
-        say("training", done[0], total)
+        bar.advance()
 
     results: dict[str, dict[str, float]] = {}
     for name in ("flat", "spherical"):
@@ -65,6 +65,8 @@ def run_mnist(out_dir: str | Path, cfg: MnistConfig, data: str | Path | None = N
                              cfg.sphere_schedule if name == "spherical" else "constant")
             for col, te in tests:
                 acc[col] = accuracy(model, te[name], yte)
+            bar.message(f"{name} trained on {train_set.upper()}: "
+                        + ", ".join(f"{col} {acc[col]:.3f}" for col, _ in tests))
         results[name] = {k: acc[k] for k in ("nr_nr", "r_r", "nr_r")}
     write_tables(out_dir, results, cfg, data, time.time() - t0, len(ytr), len(yte), command)
     return results

@@ -22,14 +22,18 @@ from sphpose_cli.experiments.ablation.ablate import AblateOptions, run_ablations
 from sphpose_cli.experiments.ablation.jobs import job_alive, read_record
 from sphpose_cli.experiments.ablation.plan import SphposeConfigBackend
 from sphpose_cli.experiments.ablation.runner import EVAL_MARKER, TRAIN_MARKER
+from tests.progress_log import ProgressLog
 
 FIVE = 5.0555556  # fake errors: AUC = 100 (1 - FIVE · scale), see test_runner
 
 
 def _sweep(kit, lines=None, launcher="local", **kw):
     opts = AblateOptions(suites=["matching"], profile="mini", launcher=launcher, jobs=2, poll_s=0.1, **kw)
-    return run_ablations(opts, sphpose=kit.script, backend=SphposeConfigBackend(),
-                         log=(lines.append if lines is not None else (lambda s: None)))
+    log = ProgressLog()
+    rep = run_ablations(opts, sphpose=kit.script, backend=SphposeConfigBackend(), progress=log)
+    if lines is not None:
+        lines += [c[1] for c in log.of("message")]
+    return rep
 
 
 def _table(path: Path) -> dict[str, dict]:

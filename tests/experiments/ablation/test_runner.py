@@ -16,7 +16,7 @@ from sphpose_cli.errors import SphposeError
 def _run(kit, suites=("all",), **kw):
     opts = AblateOptions(suites=list(suites), profile="mini", jobs=kw.pop("jobs", 2), **kw)
     return run_ablations(opts, sphpose=kit.prefix, runner=kit.runner, backend=kit.FakeBackend(),
-                         probe=kit.probe, log=lambda s: None)
+                         probe=kit.probe)
 
 
 def _table(path):
@@ -164,7 +164,7 @@ def test_real_subprocess_with_the_stub_script(kit, fake_env, tmp_path):
     from sphpose_cli.experiments.ablation.ablate import subprocess_help
 
     opts = AblateOptions(suites=["matching", "mnist"], profile="mini", jobs=2)
-    rep = run_ablations(opts, sphpose=kit.script, backend=kit.FakeBackend(), log=lambda s: None)
+    rep = run_ablations(opts, sphpose=kit.script, backend=kit.FakeBackend())
     assert "--set" in subprocess_help(kit.script, ["infer"])
     assert len(kit.calls(fake_env, "train")) == 2
     assert (tmp_path / "runs" / "ablations" / rep.plan.refs[("matching", "closest")].run_key
