@@ -1,4 +1,7 @@
-"""The BOP dataset reader/writer: sphpose's one dataset format (docs/architecture.md).
+"""The BOP dataset reader: sphpose's one dataset format (docs/architecture.md).
+
+The records and JSON style live in :mod:`sphpose_cli.data.bop_files`, the writers in
+:mod:`sphpose_cli.data.bop_write`; their public names are importable from here too.
 
 Layout (``../shared/specs/datasets.md`` §4)::
 
@@ -13,161 +16,21 @@ module returns is in **metres**. Depth: ``depth_mm = raw * depth_scale``.
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable
 
 import numpy as np
 
+from sphpose_cli.data.bop_files import (CameraInfo, GtInstance, ObjectInfo, dumps_bop_json, load_json,
+                                        save_bop_json)
+from sphpose_cli.data.bop_write import (encode_camera, encode_gt, gt_info_from_masks, object_info_from_points,
+                                        object_info_to_json, write_camera_json, write_models_info, write_scene)
 from sphpose_cli.data.manifest import Manifest, load_manifest
 from sphpose_cli.data.ply import PlyData, read_ply
 from sphpose_cli.errors import InputError
-from sphpose_cli.utils.atomic import write_text
 
-# --------------------------------------------------------------------------- records
-
-
-@dataclass
-class GtInstance:
-    """One ground-truth object instance in an image.
-
-    obj_id: BOP object id; R_m2c: (3, 3) float64; t_m2c: (3,) float64 metres, camera frame.
-    """
-
-    obj_id: int
-    R_m2c: np.ndarray
-    t_m2c: np.ndarray
-
-
-@dataclass
-class CameraInfo:
-    """Per-image camera: K (3, 3) float64 pixels; depth_scale: mm per raw depth unit."""
-
-    K: np.ndarray
-    depth_scale: float = 1.0
-    extra: dict = field(default_factory=dict)
-
-
-@dataclass
-class ObjectInfo:
-    """An object of the dataset, metres inside.
-
-    diameter_m: float; bbox_min_m, bbox_size_m: (3,); symmetries_discrete: list of (4, 4)
-    float64 with t in metres; symmetries_continuous: list of {"axis": (3,), "offset": (3,) m};
-    symmetric: whether ADD(-S) uses ADD-S for it.
-    """
-
-    obj_id: int
-    name: str
-    diameter_m: float
-    bbox_min_m: np.ndarray
-    bbox_size_m: np.ndarray
-    symmetries_discrete: list = field(default_factory=list)
-    symmetries_continuous: list = field(default_factory=list)
-    symmetric: bool = False
-
-
-# --------------------------------------------------------------------------- JSON
-
-
-def load_json(path: str | Path):
-    """Read JSON; a missing or malformed file is an :class:`InputError` naming it."""
-    path = Path(path)
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(path, "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(path, f"cannot read ({exc})") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(path, f"invalid JSON: {exc.msg}", line=exc.lineno) from None
-
-
-def dumps_bop_json(obj: dict) -> str:
-    """BOP's JSON style (bop_toolkit ``inout.save_json``): one line per key, keys numeric-sorted."""
-    def key(k):
-        return (0, int(k)) if str(k).lstrip("-").isdigit() else (1, str(k))
-
-    items = sorted(obj.items(), key=lambda kv: key(kv[0]))
-    lines = [f'  "{k}": {json.dumps(_plain(v), separators=(", ", ": "))}' for k, v in items]
-    return "{\n" + ",\n".join(lines) + "\n}\n"
-
-
-def save_bop_json(path: str | Path, obj: dict) -> None:
-    """Atomically write ``obj`` in BOP's JSON style."""
-    write_text(path, dumps_bop_json(obj))
-
-
-def _plain(v):
-    if isinstance(v, np.ndarray):
-        return [_plain(x) for x in v.tolist()]
-    if isinstance(v, (list, tuple)):
-        return [_plain(x) for x in v]
-    if isinstance(v, dict):
-        return {str(k): _plain(x) for k, x in v.items()}
-    if isinstance(v, (np.floating,)):
-        return float(v)
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    return v
-
-
-# --------------------------------------------------------------------------- encoders (m -> files)
-
-
-def encode_gt(gts: Iterable[GtInstance]) -> list[dict]:
-    """GT instances (metres) to ``scene_gt.json`` entries (mm)."""
-    return [{"cam_R_m2c": [float(x) for x in np.asarray(g.R_m2c).reshape(9)],
-             "cam_t_m2c": [float(x) * 1000.0 for x in np.asarray(g.t_m2c).reshape(3)],
-             "obj_id": int(g.obj_id)} for g in gts]
-
-
-def encode_camera(cam: CameraInfo) -> dict:
-    d = {"cam_K": [float(x) for x in np.asarray(cam.K).reshape(9)], "depth_scale": float(cam.depth_scale)}
-    d.update(cam.extra)
-    return d
-
-
-def object_info_to_json(info: ObjectInfo) -> dict:
-    """An :class:`ObjectInfo` (metres) to a ``models_info.json`` entry (mm)."""
-    d = {"diameter": info.diameter_m * 1000.0}
-    for i, a in enumerate("xyz"):
-        d[f"min_{a}"] = float(info.bbox_min_m[i]) * 1000.0
-    for i, a in enumerate("xyz"):
-        d[f"size_{a}"] = float(info.bbox_size_m[i]) * 1000.0
-    if info.symmetries_discrete:
-        mats = []
-        for S in info.symmetries_discrete:
-            S = np.array(S, dtype=np.float64).copy()
-            S[:3, 3] *= 1000.0
-            mats.append([float(x) for x in S.reshape(16)])
-        d["symmetries_discrete"] = mats
-    if info.symmetries_continuous:
-        d["symmetries_continuous"] = [
-            {"axis": [float(x) for x in s["axis"]], "offset": [float(x) * 1000.0 for x in s["offset"]]}
-            for s in info.symmetries_continuous]
-    return d
-
-
-def object_info_from_points(obj_id: int, name: str, pts_m: np.ndarray, **kw) -> ObjectInfo:
-    """Build :class:`ObjectInfo` from model points (N, 3) metres: bbox and exact diameter.
-
-    The diameter is the largest pairwise distance, computed on the convex hull's vertices.
-    """
-    from scipy.spatial import ConvexHull, distance
-
-    pts = np.asarray(pts_m, dtype=np.float64)
-    try:
-        hull = pts[ConvexHull(pts).vertices]
-    except Exception:  # degenerate (planar) sets
-        hull = pts
-    if len(hull) > 4000:
-        hull = hull[:: int(np.ceil(len(hull) / 4000))]
-    diam = float(distance.pdist(hull).max()) if len(hull) > 1 else 0.0
-    lo, hi = pts.min(0), pts.max(0)
-    return ObjectInfo(obj_id, name, diam, lo, hi - lo, **kw)
-
+__all__ = ["BopDataset", "CameraInfo", "GtInstance", "ObjectInfo", "dumps_bop_json", "encode_camera", "encode_gt",
+           "gt_info_from_masks", "load_json", "object_info_from_points", "object_info_to_json", "save_bop_json",
+           "write_camera_json", "write_models_info", "write_scene"]
 
 # --------------------------------------------------------------------------- the dataset
 
@@ -408,50 +271,3 @@ class BopDataset:
         if not zs:
             raise InputError(self.root, "no ground truth to compute the mean object depth from")
         return float(np.mean(zs))
-
-
-# --------------------------------------------------------------------------- writers
-
-
-def write_models_info(root: str | Path, infos: Iterable[ObjectInfo], models_dir: str = "models") -> None:
-    """Write ``models/models_info.json`` (mm) for the given objects."""
-    save_bop_json(Path(root) / models_dir / "models_info.json",
-                  {str(i.obj_id): object_info_to_json(i) for i in infos})
-
-
-def write_scene(scene_dir: str | Path, gt: dict[int, list[GtInstance]], cameras: dict[int, CameraInfo],
-                gt_info: dict[int, list[dict]] | None = None) -> None:
-    """Write a scene's ``scene_gt.json``, ``scene_camera.json`` and (if given) ``scene_gt_info.json``."""
-    d = Path(scene_dir)
-    save_bop_json(d / "scene_gt.json", {str(k): encode_gt(v) for k, v in gt.items()})
-    save_bop_json(d / "scene_camera.json", {str(k): encode_camera(v) for k, v in cameras.items()})
-    if gt_info is not None:
-        save_bop_json(d / "scene_gt_info.json", {str(k): v for k, v in gt_info.items()})
-
-
-def write_camera_json(root: str | Path, K: np.ndarray, width: int, height: int, depth_scale: float,
-                      name: str = "camera.json") -> None:
-    """Write BOP's ``camera.json`` (fx, fy, cx, cy, width, height, depth_scale)."""
-    save_bop_json(Path(root) / name, {"cx": float(K[0, 2]), "cy": float(K[1, 2]), "depth_scale": float(depth_scale),
-                                      "fx": float(K[0, 0]), "fy": float(K[1, 1]), "height": int(height),
-                                      "width": int(width)})
-
-
-def gt_info_from_masks(mask_full: np.ndarray, mask_visib: np.ndarray, depth_valid: np.ndarray | None = None) -> dict:
-    """``scene_gt_info`` entry for one instance from its masks (H, W) bool.
-
-    ``bbox_*`` are [x, y, w, h] pixels, [-1]*4 when empty; ``px_count_valid`` counts visible
-    pixels with valid depth; ``visib_fract = px_count_visib / px_count_all`` (0 if all = 0).
-    """
-    def bbox(m):
-        ys, xs = np.nonzero(m)
-        if len(xs) == 0:
-            return [-1, -1, -1, -1]
-        return [int(xs.min()), int(ys.min()), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)]
-
-    n_all = int(mask_full.sum())
-    n_vis = int(mask_visib.sum())
-    n_valid = int((mask_visib & depth_valid).sum()) if depth_valid is not None else n_vis
-    return {"bbox_obj": bbox(mask_full), "bbox_visib": bbox(mask_visib), "px_count_all": n_all,
-            "px_count_valid": n_valid, "px_count_visib": n_vis,
-            "visib_fract": float(n_vis / n_all) if n_all > 0 else 0.0}
