@@ -80,3 +80,85 @@ def test_rotation_error_in_degrees():
     from sphpose_cli.eval.metrics import re_deg
 
     assert re_deg(Rotation.from_euler("y", 90, degrees=True).as_matrix(), np.eye(3)) == pytest.approx(90.0)
+
+
+# --------------------------------------------------------------------------- code layout and CLI
+
+PKG = __import__("pathlib").Path(__file__).resolve().parents[1] / "sphpose_cli"
+MAX_LINES = 400
+# Files allowed past MAX_LINES, each with the reason it cannot be split. Empty: every file fits.
+LONG_FILE_ALLOW: dict[str, str] = {}
+
+
+def test_no_package_file_exceeds_400_lines():
+    too_long = {}
+    for p in sorted(PKG.rglob("*.py")):
+        rel = p.relative_to(PKG).as_posix()
+        n = len(p.read_text(encoding="utf-8").splitlines())
+        if n > MAX_LINES and rel not in LONG_FILE_ALLOW:
+            too_long[rel] = n
+    assert not too_long, f"files over {MAX_LINES} lines (split them by what each part does): {too_long}"
+    assert all((PKG / rel).is_file() for rel in LONG_FILE_ALLOW)      # no stale allow-list entries
+
+
+def _cli_commands() -> list[list[str]]:
+    from sphpose_cli.cli.main import app
+
+    import typer.main
+
+    group = typer.main.get_command(app)
+    out = []
+
+    def walk(cmd, path):
+        out.append(path)
+        for name, sub in getattr(cmd, "commands", {}).items():
+            walk(sub, path + [name])
+
+    walk(group, [])
+    return out
+
+
+def test_every_command_has_a_help_that_exits_0():
+    import os
+    import subprocess
+    import sys
+
+    cmds = _cli_commands()
+    names = {" ".join(c) for c in cmds}
+    for expected in ("train", "infer", "eval", "ablate", "mnist", "prepare", "prepare bop", "prepare synthetic"):
+        assert expected in names, sorted(names)
+    root = PKG.parent
+    env = {**os.environ, "PYTHONPATH": str(root), "OMP_NUM_THREADS": "1"}
+    code = ("import sys\nfrom sphpose_cli.cli.main import app\nrcs = []\n"
+            "for line in sys.stdin.read().splitlines():\n"
+            "    try:\n        app(line.split() + ['--help'])\n    except SystemExit as e:\n"
+            "        rcs.append(e.code or 0)\n    else:\n        rcs.append(0)\n"
+            "print('RCS', rcs)\n")
+    res = subprocess.run([sys.executable, "-c", code], input="\n".join(" ".join(c) for c in cmds),
+                         capture_output=True, text=True, env=env, cwd=root, timeout=120)
+    assert res.returncode == 0, res.stderr
+    rcs = eval(res.stdout.strip().splitlines()[-1][4:])
+    assert len(rcs) == len(cmds) and all(rc == 0 for rc in rcs), list(zip(map(" ".join, cmds), rcs))
+    assert "Traceback" not in res.stderr
+    # and the console script's own path, once, as a user types it
+    res = subprocess.run([sys.executable, "-m", "sphpose_cli", "--help"], capture_output=True, text=True,
+                         env=env, cwd=root, timeout=60)
+    assert res.returncode == 0 and "train" in res.stdout, res.stderr
+
+
+def test_cli_modules_do_not_import_torch_at_module_top():
+    import os
+    import subprocess
+    import sys
+
+    root = PKG.parent
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    code = ("import sys\nimport sphpose_cli.cli.main\n"
+            "mods = sorted(m for m in sys.modules if m.startswith('sphpose_cli.cli.'))\n"
+            "heavy = sorted(m for m in ('torch', 'cv2', 'trimesh', 'e3nn', 'matplotlib') if m in sys.modules)\n"
+            "print(len(mods), heavy)\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=root, timeout=60)
+    assert res.returncode == 0, res.stderr
+    n, heavy = res.stdout.strip().split(" ", 1)
+    assert int(n) >= 8                                                # every command module was imported
+    assert heavy == "[]", f"imported at CLI module top: {heavy}"

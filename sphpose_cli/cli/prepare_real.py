@@ -25,6 +25,13 @@ def _summary(report, out: Path) -> None:
         console.print(f"warning: {w}", markup=False)
 
 
+def _with_progress(prepare, out: Path, *args, **kwargs) -> None:
+    """``prepare(*args, **kwargs, progress=<a frames bar>)``, then the summary of its report."""
+    with RichProgress(unit="frames") as progress:
+        report = prepare(*args, progress=progress, **kwargs)
+    _summary(report, out)
+
+
 @command(prepare_app, "ycb")
 def ycb_cmd(
     src: SrcOpt,
@@ -38,10 +45,8 @@ def ycb_cmd(
     from sphpose_cli.data.convert.ycb import prepare_ycb
 
     names = tuple(s.strip() for s in splits.split(",") if s.strip())
-    with RichProgress(unit="frames") as progress:
-        report = prepare_ycb(src, out, names, syn=syn, workers=workers, masks=masks, link_mode=link,
-                             skip_bad=skip_bad, progress=progress)
-    _summary(report, out)
+    _with_progress(prepare_ycb, out, src, out, names, syn=syn, workers=workers, masks=masks, link_mode=link,
+                   skip_bad=skip_bad)
 
 
 @command(prepare_app, "linemod")
@@ -59,10 +64,8 @@ def linemod_cmd(
     train/test (+ train_fuse with --backgrounds, composed with --seed) + dataset.json."""
     from sphpose_cli.data.convert.linemod import prepare_linemod
 
-    with RichProgress(unit="frames") as progress:
-        report = prepare_linemod(src, out, backgrounds=backgrounds, n_fuse=fuse if backgrounds else 0, seed=seed,
-                                 workers=workers, masks=masks, link_mode=link, skip_bad=skip_bad, progress=progress)
-    _summary(report, out)
+    _with_progress(prepare_linemod, out, src, out, backgrounds=backgrounds, n_fuse=fuse if backgrounds else 0,
+                   seed=seed, workers=workers, masks=masks, link_mode=link, skip_bad=skip_bad)
 
 
 @command(prepare_app, "bop")

@@ -178,37 +178,33 @@ class BopDataset:
 
     def scene_gt(self, split: str, scene_id: int) -> dict[int, list[GtInstance]]:
         """``scene_gt.json`` as {im_id: [GtInstance (metres)]}, in file order (gt_id = index)."""
-        key = ("gt", split, scene_id)
-        if key not in self._cache:
-            path = self.scene_dir(split, scene_id) / "scene_gt.json"
-            raw = load_json(path)
-            out = {}
-            try:
-                for im, lst in raw.items():
-                    out[int(im)] = [GtInstance(int(g["obj_id"]),
-                                               np.array(g["cam_R_m2c"], dtype=np.float64).reshape(3, 3),
-                                               np.array(g["cam_t_m2c"], dtype=np.float64).reshape(3) / 1000.0)
-                                    for g in lst]
-            except (KeyError, TypeError, ValueError, AttributeError) as exc:
-                raise InputError(path, f"malformed ground truth ({exc})") from None
-            self._cache[key] = dict(sorted(out.items()))
-        return self._cache[key]
+        def parse(lst) -> list[GtInstance]:
+            return [GtInstance(int(g["obj_id"]), np.array(g["cam_R_m2c"], dtype=np.float64).reshape(3, 3),
+                               np.array(g["cam_t_m2c"], dtype=np.float64).reshape(3) / 1000.0) for g in lst]
+
+        return self._scene_json("gt", split, scene_id, "scene_gt.json", parse, "malformed ground truth", sort=True)
 
     def scene_camera(self, split: str, scene_id: int) -> dict[int, CameraInfo]:
         """``scene_camera.json`` as {im_id: CameraInfo}."""
-        key = ("cam", split, scene_id)
+        def parse(c) -> CameraInfo:
+            extra = {k: v for k, v in c.items() if k not in ("cam_K", "depth_scale")}
+            return CameraInfo(np.array(c["cam_K"], dtype=np.float64).reshape(3, 3),
+                              float(c.get("depth_scale", 1.0)), extra)
+
+        return self._scene_json("cam", split, scene_id, "scene_camera.json", parse, "malformed camera entry")
+
+    def _scene_json(self, kind: str, split: str, scene_id: int, filename: str, parse, what: str,
+                    sort: bool = False) -> dict:
+        """A scene file's ``{im_id: parse(entry)}``, cached; a malformed one is an InputError naming it."""
+        key = (kind, split, scene_id)
         if key not in self._cache:
-            path = self.scene_dir(split, scene_id) / "scene_camera.json"
+            path = self.scene_dir(split, scene_id) / filename
             raw = load_json(path)
-            out = {}
             try:
-                for im, c in raw.items():
-                    extra = {k: v for k, v in c.items() if k not in ("cam_K", "depth_scale")}
-                    out[int(im)] = CameraInfo(np.array(c["cam_K"], dtype=np.float64).reshape(3, 3),
-                                              float(c.get("depth_scale", 1.0)), extra)
-            except (KeyError, TypeError, ValueError) as exc:
-                raise InputError(path, f"malformed camera entry ({exc})") from None
-            self._cache[key] = out
+                out = {int(im): parse(v) for im, v in raw.items()}
+            except (KeyError, TypeError, ValueError, AttributeError) as exc:
+                raise InputError(path, f"{what} ({exc})") from None
+            self._cache[key] = dict(sorted(out.items())) if sort else out
         return self._cache[key]
 
     def camera(self, split: str, scene_id: int, im_id: int) -> CameraInfo:

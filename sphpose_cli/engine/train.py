@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import math
 import random
-import signal
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,10 +32,12 @@ from sphpose_cli.engine.checkpoint import (check_compatible, dataset_signature, 
 from sphpose_cli.engine.logging import MetricsLog, plot_loss_curve
 from sphpose_cli.engine.runconfig import (RESUMABLE_KEYS, Factory, batch_size_of, default_factory, diff_configs,
                                           workers_of)
+from sphpose_cli.engine.schedule import lr_factor
 from sphpose_cli.engine.validate import train_val_frames, validate
 from sphpose_cli.errors import SphposeError
 from sphpose_cli.utils.atomic import check_output_dir, removed_on_error, write_json
 from sphpose_cli.utils.progress import NO_PROGRESS, Progress, or_null
+from sphpose_cli.utils.signals import StopFlag
 
 
 @dataclass
@@ -73,21 +73,6 @@ class TrainResult:
     is_main: bool = True  # rank 0 (the process that reports and writes)
 
 
-def lr_factor(step: int, total: int, warmup: int, schedule: str = "cosine") -> float:
-    """Learning-rate multiplier: linear warm-up over ``warmup`` steps, then cosine to 5 %
-    (``schedule="cosine"``) or 1 (``"constant"``).
-
-    ``lr_factor(0) = 1/warmup``, ``lr_factor(warmup - 1) = 1``, ``lr_factor(total) = 0.05``.
-    """
-    if warmup > 0 and step < warmup:
-        return (step + 1) / warmup
-    if schedule == "constant":
-        return 1.0
-    span = max(total - warmup, 1)
-    p = min(max(step - warmup, 0) / span, 1.0)
-    return 0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * p))
-
-
 def resolve_config(opts: TrainOptions, fx: Factory):
     """The config tree from the profile, ``--config`` file, ``--set`` overrides, --epochs/--seed."""
     overrides = list(opts.overrides)
@@ -98,28 +83,6 @@ def resolve_config(opts: TrainOptions, fx: Factory):
     if opts.seed is not None:
         overrides.append(f"train.seed={opts.seed}")
     return fx.load_config(opts.profile, opts.config_file, overrides)
-
-
-class _StopFlag:
-    """Set by SIGINT (first Ctrl-C); a second Ctrl-C raises KeyboardInterrupt at once."""
-
-    def __init__(self):
-        self.set = False
-        self._old = None
-
-    def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
-            self._old = signal.signal(signal.SIGINT, self._handler)
-        return self
-
-    def _handler(self, signum, frame):
-        if self.set:
-            raise KeyboardInterrupt
-        self.set = True
-
-    def __exit__(self, *exc):
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
 
 
 def _to_device(batch: dict, device: torch.device) -> dict:
@@ -284,7 +247,7 @@ class _Trainer:
         with removed_on_error(self.out, keep=(self.ckpt_dir / "latest.pt").is_file, enabled=self.info.is_main):
             self._write_config()
             self.progress.start(self.total, "train", done=self.global_step)
-            with _StopFlag() as flag:
+            with StopFlag() as flag:
                 while self.epoch < self.epochs and self.global_step < self.total:
                     status = self._epoch(flag)
                     if status != "epoch_done":
@@ -293,7 +256,7 @@ class _Trainer:
         return TrainResult(status, self.global_step, self.epoch, self.out, self.best,
                            world_size=self.info.world_size, is_main=self.info.is_main)
 
-    def _should_stop(self, flag: _StopFlag) -> bool:
+    def _should_stop(self, flag: StopFlag) -> bool:
         stop = flag.set or (self.opts.stop_after_steps is not None
                             and self.global_step >= self.opts.stop_after_steps)
         if self.info.enabled:  # every rank must stop at the same step
@@ -302,7 +265,7 @@ class _Trainer:
             stop = bool(t.item())
         return stop
 
-    def _epoch(self, flag: _StopFlag) -> str:
+    def _epoch(self, flag: StopFlag) -> str:
         e, k0 = self.epoch, self.epoch_step
         self.sampler.set_epoch(e, skip=k0 * self.bs)
         loader = make_loader(self.train_set, self.sampler, self.bs, self.workers)
