@@ -193,9 +193,11 @@ def test_camera_intrinsics_finite_and_not_degenerate(toy, K, says):
     toy.expect_fault(["infer", "--run", toy.run, "--rgb", toy.rgb, "--K", K, "--out", toy.new], says)
 
 
+@pytest.mark.parametrize("with_depth", [True, False])
 @pytest.mark.parametrize("scale", ["0", "-1", "nan", "inf"])
-def test_depth_scale_finite_and_positive(toy, scale):
-    toy.expect_fault(_frame(toy, "--depth", toy.depth, "--depth-scale", scale, "--out", toy.new), "--depth-scale")
+def test_depth_scale_finite_and_positive(toy, scale, with_depth):
+    depth = ["--depth", toy.depth] if with_depth else []     # a bad value is refused even when unused
+    toy.expect_fault(_frame(toy, *depth, "--depth-scale", scale, "--out", toy.new), "--depth-scale")
 
 
 # --------------------------------------------------------------------------- 6. exactly one line

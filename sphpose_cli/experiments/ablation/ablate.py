@@ -31,7 +31,7 @@ from sphpose_cli.experiments.ablation.runner import (CommandRunner, RunResult, d
                                                      run_commands, run_dir_of, subprocess_runner)
 from sphpose_cli.experiments.ablation.suites import SUITES, resolve_suites
 from sphpose_cli.experiments.ablation.tables import Footer
-from sphpose_cli.utils.atomic import write_json
+from sphpose_cli.utils.atomic import check_output_dir, write_json
 from sphpose_cli.utils.progress import Progress, or_null
 
 MNIST_MARKER = "ablation_mnist.json"
@@ -272,6 +272,8 @@ def run_ablations(opts: AblateOptions, *, sphpose: list[str] | None = None,
     """
     t0 = time.monotonic()
     log = or_null(progress).message
+    check_output_dir(opts.out, "--out")                 # before any training: a file there ends it now
+    check_output_dir(opts.runs_root, "--runs")
     try:
         suites = [s for name in opts.suites for s in resolve_suites(name)]
     except ValueError as exc:

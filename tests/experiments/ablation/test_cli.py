@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from sphpose_cli.experiments.ablation.suites import VARIANTS, variant_overrides
@@ -48,3 +49,14 @@ def test_bad_launcher_and_status_without_data_are_one_line(tmp_path, monkeypatch
     res = CliRunner().invoke(app, ["ablate", "--suite", "mnist", "--launcher", "slurm", "--time", "soon",
                                    "--dry-run"])
     assert res.exit_code == 2 and "--time" in res.output and "Traceback" not in res.output
+
+
+@pytest.mark.parametrize("flag", ["--out", "--runs"])
+def test_out_or_runs_that_is_a_file_ends_before_any_work(tmp_path, monkeypatch, flag):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "taken").write_text("x\n")
+    res = CliRunner().invoke(app, ["ablate", "--suite", "mnist", "--profile", "mini", flag, "taken"])
+    assert res.exit_code == 2, res.output
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and f"taken: {flag} must be a folder, but this is an existing file" in lines[0], lines
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["taken"]      # nothing trained, nothing written
