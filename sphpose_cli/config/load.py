@@ -246,8 +246,10 @@ def read_config_file(path: str | Path) -> dict:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError(path, "config file not found") from None
+    except UnicodeDecodeError:
+        raise InputError(path, "not a text file (a config is UTF-8 YAML or JSON)") from None
     except OSError as exc:
-        raise InputError(path, f"cannot read ({exc})") from None
+        raise InputError(path, f"cannot read ({exc.strerror or exc})") from None
     if path.suffix.lower() == ".json":
         try:
             d = json.loads(text)

@@ -152,3 +152,13 @@ def test_hash_is_stable_and_sensitive():
     assert config_hash(load_config("mini", overrides=["graph.matching=closest"])) != config_hash(a)
     assert config_hash(load_config("mini", overrides=["data.workers=7", "train.log_every=3"])) == config_hash(a)
     assert config_hash(load_config("small")) != config_hash(a)
+
+
+def test_a_binary_config_file_is_one_input_error(tmp_path):
+    from sphpose_cli.config import read_config_file
+    from sphpose_cli.errors import InputError
+
+    bad = tmp_path / "garbage.csv"
+    bad.write_bytes(bytes(range(128, 256)) * 4)
+    with pytest.raises(InputError, match="not a text file"):
+        read_config_file(bad)
