@@ -37,7 +37,7 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         "loss": dict(w_sph=0.2),
         "train": dict(epochs=14, lr=4e-3, warmup_steps=20, val_every=7),
         # L = 6 with SO3Norm and a one-cycle schedule (issue #13: 0.45 -> 0.9 NR/R at L = 4 without)
-        "mnist": dict(lmax=6, sphere_epochs=16, flat_epochs=5, n_train=500, n_test=200, s2_channels=8,
+        "mnist": dict(lmax=6, sphere_epochs=30, flat_epochs=5, n_train=500, n_test=200, s2_channels=8,
                       so3_channels=16, sphere_lr=1e-2, sphere_norm=True, sphere_schedule="onecycle"),
     },
     "small": {
@@ -51,7 +51,7 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         "model": dict(crop_size=24, chamfer_points=500, loss_points=300, sampler="stratified",
                       max_train_instances=8, global_feature=32, mask_depth_band=1.0),
         "train": dict(epochs=30),
-        "mnist": dict(lmax=6, sphere_epochs=12, flat_epochs=10, sphere_lr=1e-2, sphere_norm=True,
+        "mnist": dict(lmax=6, sphere_epochs=20, flat_epochs=10, sphere_lr=1e-2, sphere_norm=True,
                       sphere_schedule="onecycle"),
     },
     # paper: L = 10, 20×20 grid (400 → 1,521 → 5,929 vertices), width 192 (Table "GCN structure")

@@ -66,8 +66,8 @@ def test_profile_hashes_are_pinned():
 
 #: deliberate changes since the golden (issue #13: a spherical model that learns on the CPU budget)
 MNIST_CHANGES = {
-    "mini": dict(lmax=6, sphere_epochs=16, sphere_lr=1e-2, sphere_norm=True, sphere_schedule="onecycle"),
-    "small": dict(sphere_epochs=12, sphere_lr=1e-2, sphere_norm=True, sphere_schedule="onecycle"),
+    "mini": dict(lmax=6, sphere_epochs=30, sphere_lr=1e-2, sphere_norm=True, sphere_schedule="onecycle"),
+    "small": dict(sphere_epochs=20, sphere_lr=1e-2, sphere_norm=True, sphere_schedule="onecycle"),
     "paper": dict(sphere_norm=False, sphere_schedule="constant"),
 }
 
