@@ -165,8 +165,10 @@ def test_eval_removes_stale_staging_of_a_killed_run(toy, tmp_path):
     (["--max-steps", "-1"], "--max-steps"),
     (["--set", "train.batch_size=abc"], "batch_size"),
     (["--set", "nope.key=1"], "unknown config key"),
-    *[(["--set", o], o.split("=")[0]) for o in ("train.batch_size=0", "train.lr=-1", "train.lr=0",
-                                                "train.lr=nan", "train.batch_size=-4")],
+    (["--set", "train.lr=-1"], "config: train.lr must be > 0, got -1"),
+    (["--set", "train.batch_size=0"], "config: train.batch_size must be >= 1, got 0"),
+    (["--set", "data.workers=-3"], "config: data.workers must be >= 0, got -3"),
+    *[(["--set", o], o.split("=")[0]) for o in ("train.lr=0", "train.lr=nan", "train.batch_size=-4")],
 ])
 def test_train_config_values_checked_before_the_run_folder(toy, extra, says):
     toy.expect_fault(_train(toy, "--epochs", "1", "--out", toy.new, *extra), says)

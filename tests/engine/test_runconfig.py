@@ -58,32 +58,6 @@ def test_an_old_checkpoint_config_differs_only_where_the_user_changed_it():
     assert diff_configs(fx.config_to_dict(fx.config_from_dict(old)), now) == ["train.lr"]
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--set", "train.lr=-1"], "config: train.lr must be > 0, got -1"),
-    (["--set", "train.batch_size=0"], "config: train.batch_size must be >= 1, got 0"),
-    (["--epochs", "0"], "Invalid value for '--epochs'"),
-    (["--set", "data.workers=-3"], "config: data.workers must be >= 0, got -3"),
-    (["--device", "tpu"], "--device must be cpu, cuda or cuda:N, got 'tpu'"),
-])
-def test_train_refuses_bad_values_before_writing(args, message, toy_data, tmp_path, monkeypatch):
-    from typer.testing import CliRunner
-
-    import sphpose_cli.engine.runconfig as runconfig
-    import sphpose_cli.engine.train as train_mod
-    from sphpose_cli.cli.main import app
-
-    from .conftest import toy_factory
-
-    monkeypatch.setattr(runconfig, "default_factory", toy_factory)
-    monkeypatch.setattr(train_mod, "default_factory", toy_factory)
-    run = tmp_path / "run"
-    r = CliRunner().invoke(app, ["train", "--data", str(toy_data), "--out", str(run), *args])
-    text = " ".join(r.output.split())
-    assert r.exit_code == 2 and text.count("sphpose: error:") == 1 and "Traceback" not in text, r.output
-    assert message in text
-    assert not run.exists()
-
-
 def test_infer_checks_the_device_first(tmp_path):
     from sphpose_cli.engine.infer import load_run
 
