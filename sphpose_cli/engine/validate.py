@@ -14,6 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from sphpose_cli.data.loader import Frame, split_frames
 from sphpose_cli.errors import SphposeError
@@ -76,9 +77,13 @@ def coarse_rotation_errors(ds, preds) -> np.ndarray:
 
     Each detection (``engine.infer.FramePrediction``) is matched to the GT instance of its object
     in its frame whose translation is nearest its ``t_m2c``; detections of objects absent from
-    the frame's GT are skipped. The error is :func:`symmetric_angle` with the object's
-    ``ObjectInfo`` for objects flagged symmetric (the ADD(-S) set), plain geodesic otherwise.
+    the frame's GT are skipped. The error is :func:`sphpose_cli.model.symmetry.symmetric_angle`
+    with the object's ``models_info`` symmetries for objects flagged symmetric (the ADD(-S) set),
+    plain geodesic otherwise (also for flagged objects that list no symmetries).
     """
+    from sphpose_cli.model.symmetry import SymmetryGroup, symmetric_angle
+
+    groups: dict[int, SymmetryGroup] = {}
     out = []
     for fp in preds:
         split, scene, im = fp.frame
@@ -88,38 +93,12 @@ def coarse_rotation_errors(ds, preds) -> np.ndarray:
             if not mine:
                 continue
             g = min(mine, key=lambda g: float(np.linalg.norm(g.t_m2c - np.asarray(d.t_m2c))))
-            info = ds.objects[int(d.obj_id)]
-            out.append(symmetric_angle(np.asarray(d.R_coarse, np.float64), g.R_m2c,
-                                       info.symmetries_discrete if info.symmetric else [],
-                                       info.symmetries_continuous if info.symmetric else []))
+            oid = int(d.obj_id)
+            if oid not in groups:
+                info = ds.objects[oid]
+                groups[oid] = SymmetryGroup.from_bop(info.symmetries_discrete if info.symmetric else [],
+                                                     info.symmetries_continuous if info.symmetric else [])
+            R = torch.as_tensor(np.asarray(d.R_coarse, np.float64))[None]
+            out.append(float(symmetric_angle(R, torch.as_tensor(g.R_m2c, dtype=torch.float64)[None],
+                                             groups[oid])[0]))
     return np.asarray(out, np.float64)
-
-
-def symmetric_angle(R: np.ndarray, R_gt: np.ndarray, discrete: list, continuous: list) -> float:
-    """The geodesic angle (radians) from ``R`` to the nearest rotation equivalent to ``R_gt``.
-
-    Args:
-        R, R_gt: (3, 3) ``R_m2c``. discrete: BOP ``symmetries_discrete`` (4, 4) model-frame
-            transforms (their rotation part is used). continuous: BOP ``symmetries_continuous``
-            ({"axis": (3,)}, model frame).
-    The equivalent rotations are ``R_gt · S · Rot(axis, θ)`` for S in {I} ∪ discrete and every θ
-    (with a continuous axis; the minimum over θ in closed form: for ``N = (R_gt S)ᵀ R``,
-    ``max_θ tr(Rot(θ)ᵀ N) = aᵀNa + hypot(tr N − aᵀNa, ⟨[a]×, N⟩)``); two or more non-parallel
-    continuous axes (a sphere) give 0. With neither list (an object not flagged symmetric, or
-    flagged without symmetries in ``models_info.json``) it is the plain geodesic angle.
-    """
-    axes = [np.asarray(c["axis"], np.float64) / np.linalg.norm(c["axis"]) for c in continuous]
-    if any(abs(abs(float(a @ axes[0])) - 1.0) > 1e-6 for a in axes[1:]):
-        return 0.0
-    best = -np.inf
-    for S in [np.eye(4)] + [np.asarray(s, np.float64) for s in discrete]:
-        N = (R_gt @ S[:3, :3]).T @ R
-        if axes:
-            a = axes[0]
-            ana = float(a @ N @ a)
-            cross = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-            tr = ana + float(np.hypot(np.trace(N) - ana, (cross * N).sum()))
-        else:
-            tr = float(np.trace(N))
-        best = max(best, tr)
-    return float(np.arccos(np.clip((best - 1.0) / 2.0, -1.0, 1.0)))

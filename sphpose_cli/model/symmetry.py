@@ -201,11 +201,15 @@ def symmetric_angle(R_pred: torch.Tensor, R_gt: torch.Tensor, g: SymmetryGroup) 
     continuous group: with ``A = R_predᵀ R_gt``, ``max_k tr(A R_k)`` is
     :func:`canonical_transforms`' maximum, and ``angle = acos((tr − 1) / 2)``.
 
+    Two or more non-parallel continuous axes (a sphere) make every rotation equivalent: 0.
+
     Args:
         R_pred, R_gt: (B, 3, 3) rotations (the same frame). g: the object's group.
     Returns:
         (B,) float64 radians.
     """
+    if g.axes.shape[0] > 1 and bool(((g.axes @ g.axes[0]).abs() < 1 - 1e-6).any()):
+        return torch.zeros(R_pred.shape[0], dtype=torch.float64)
     A = R_pred.detach().double().cpu().transpose(1, 2) @ R_gt.detach().double().cpu()
     Rk, _ = canonical_transforms(A, g)
     tr = (A @ Rk).diagonal(dim1=-2, dim2=-1).sum(-1)

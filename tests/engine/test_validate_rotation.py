@@ -14,11 +14,20 @@ from scipy.spatial.transform import Rotation
 from sphpose_cli.config import load_config
 from sphpose_cli.data.bop import BopDataset, GtInstance
 from sphpose_cli.engine.infer import FramePrediction
-from sphpose_cli.engine.validate import coarse_rotation_errors, symmetric_angle, train_val_frames, validate
+from sphpose_cli.engine.validate import coarse_rotation_errors, train_val_frames, validate
 from sphpose_cli.geometry.rotations import angle_between, random_rotations
 from sphpose_cli.model.network import Detection
 
+from sphpose_cli.model import symmetry
+
 from .conftest import ToyMeta, ToyPoseNet
+
+
+def symmetric_angle(R, R_gt, discrete, continuous) -> float:
+    """The one symmetry-aware angle (model/symmetry.py) for one numpy pair and BOP-style lists."""
+    g = symmetry.SymmetryGroup.from_bop(discrete, continuous)
+    R, R_gt = (torch.as_tensor(np.asarray(x, np.float64))[None] for x in (R, R_gt))
+    return float(symmetry.symmetric_angle(R, R_gt, g)[0])
 
 
 def _R(seq, *angles):
