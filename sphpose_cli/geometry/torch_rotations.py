@@ -65,3 +65,10 @@ def ray_rotation(uv: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
     Vx[..., 0, 1], Vx[..., 1, 0] = -v[..., 2], v[..., 2]
     eye = torch.eye(3, dtype=uv.dtype, device=uv.device).expand_as(Vx)
     return eye + Vx + Vx @ Vx / (1 + c)[..., None, None]   # 1 + c ∈ (1, 2]: see the module docstring
+
+
+def geodesic_angle(R_a: torch.Tensor, R_b: torch.Tensor) -> torch.Tensor:
+    """Angle (radians) between rotations (..., 3, 3): ``acos((tr(R_a^T R_b) - 1) / 2)``."""
+    tr = (R_a * R_b).sum(dim=(-1, -2))
+    # clamp: rounding can push |cos| a hair past 1, where acos is NaN
+    return torch.acos(((tr - 1) / 2).clamp(-1.0, 1.0))

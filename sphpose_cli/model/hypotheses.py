@@ -21,7 +21,8 @@ import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
-from sphpose_cli.model.sphere.so3grid import geodesic_angle, index_to_R
+from sphpose_cli.geometry.torch_rotations import geodesic_angle
+from sphpose_cli.model.sphere.so3grid import index_to_R
 
 _CELLS: dict[int, torch.Tensor] = {}
 

@@ -17,7 +17,7 @@ from sphpose_cli.geometry.rotations import angle_between, is_rotation
 from sphpose_cli.model.hypotheses import cell_rotations, depth_fitness, nms_cells, nms_radius, verified_pose
 from sphpose_cli.model.network import build_model
 from sphpose_cli.model.poses import icp_to_depth, pipeline_pose
-from sphpose_cli.model.sphere.so3grid import geodesic_angle
+from sphpose_cli.geometry.torch_rotations import geodesic_angle
 
 
 def _mug(rng, n=1500):

@@ -10,7 +10,8 @@ from e3nn import o3
 from sphpose_cli.model.sphere import SphereConfig
 from sphpose_cli.model.sphere.head import SphericalHead
 from sphpose_cli.model.sphere.layers import rotate_s2
-from sphpose_cli.model.sphere.so3grid import cam_to_sphere_matrix, geodesic_angle, grid_resolution, index_to_R
+from sphpose_cli.geometry.torch_rotations import geodesic_angle
+from sphpose_cli.model.sphere.so3grid import cam_to_sphere_matrix, grid_resolution, index_to_R
 
 L, G = 3, 20
 

@@ -10,7 +10,8 @@ from e3nn import o3
 
 from sphpose_cli.errors import SphposeError
 from sphpose_cli.model.sphere import SphereConfig
-from sphpose_cli.model.sphere.so3grid import (R_to_index, cam_to_sphere_matrix, geodesic_angle,
+from sphpose_cli.geometry.torch_rotations import geodesic_angle
+from sphpose_cli.model.sphere.so3grid import (R_to_index, cam_to_sphere_matrix,
                                               grid_resolution, index_to_R)
 
 

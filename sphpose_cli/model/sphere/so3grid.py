@@ -114,13 +114,6 @@ def grid_resolution(G: int) -> float:
     return 2.5 * math.pi / G
 
 
-def geodesic_angle(R_a: torch.Tensor, R_b: torch.Tensor) -> torch.Tensor:
-    """Angle (radians) between rotations (..., 3, 3): ``acos((tr(R_a^T R_b) - 1) / 2)``."""
-    tr = (R_a * R_b).sum(dim=(-1, -2))
-    # clamp: rounding can push |cos| a hair past 1, where acos is NaN
-    return torch.acos(((tr - 1) / 2).clamp(-1.0, 1.0))
-
-
 _GRID_CACHE: dict[int, torch.Tensor] = {}
 
 
