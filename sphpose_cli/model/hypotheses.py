@@ -22,16 +22,7 @@ import torch
 from scipy.spatial import cKDTree
 
 from sphpose_cli.geometry.torch_rotations import geodesic_angle
-from sphpose_cli.model.sphere.so3grid import index_to_R
-
-_CELLS: dict[int, torch.Tensor] = {}
-
-
-def cell_rotations(G: int) -> torch.Tensor:
-    """``R`` of every cell of the G³ grid, (G³, 3, 3) float64, flat index order (cached)."""
-    if G not in _CELLS:
-        _CELLS[G] = index_to_R(torch.arange(G ** 3), G)
-    return _CELLS[G]
+from sphpose_cli.model.sphere.so3grid import grid_rotations
 
 
 def nms_radius(cfg) -> float:
@@ -53,7 +44,7 @@ def nms_cells(logits: torch.Tensor, G: int, k: int, radius_rad: float,
         per row, a (k',) long tensor of cell indices, k' <= k (fewer when the radius leaves
         no cell), in decreasing score; any two are more than ``radius_rad`` apart.
     """
-    cells = cell_rotations(G)
+    cells = grid_rotations(G)
     out = []
     for b in range(logits.shape[0]):
         score = logits[b].detach().to(torch.float64).cpu().clone()
@@ -76,7 +67,7 @@ def hypothesis_rotations(rot_head, out: dict, cfg) -> list[np.ndarray]:
         :func:`nms_cells`); row 0 is the head's argmax cell (the coarse rotation).
     """
     cells = rot_head.top_cells(out["rot_out"], int(cfg.model.hypotheses), nms_radius(cfg))
-    grid = cell_rotations(int(cfg.sphere.grid))
+    grid = grid_rotations(int(cfg.sphere.grid))
     R_ray = out["R_ray"].detach().cpu().double()
     return [(R_ray[i] @ grid[c]).numpy() for i, c in enumerate(cells)]
 

@@ -14,10 +14,11 @@ from scipy.spatial.transform import Rotation
 import sphpose_cli.model.network as network
 from sphpose_cli.config import load_config, with_inference_overrides
 from sphpose_cli.geometry.rotations import angle_between, is_rotation
-from sphpose_cli.model.hypotheses import cell_rotations, depth_fitness, nms_cells, nms_radius, verified_pose
+from sphpose_cli.model.hypotheses import depth_fitness, nms_cells, nms_radius, verified_pose
 from sphpose_cli.model.network import build_model
 from sphpose_cli.model.poses import icp_to_depth, pipeline_pose
 from sphpose_cli.geometry.torch_rotations import geodesic_angle
+from sphpose_cli.model.sphere.so3grid import grid_rotations
 
 
 def _mug(rng, n=1500):
@@ -84,7 +85,7 @@ def test_depth_fitness_counts_points_within_the_threshold():
 @pytest.mark.parametrize("k", [1, 4, 7])
 def test_nms_returns_distinct_cells_geodesic_gap_apart_in_score_order(k):
     G = 10
-    cells = cell_rotations(G)
+    cells = grid_rotations(G)
     logits = torch.randn(3, G ** 3, generator=torch.Generator().manual_seed(k))
     radius = 2 * 2 * math.pi / G
     picks = nms_cells(logits, G, k, radius)
@@ -101,7 +102,7 @@ def test_nms_returns_distinct_cells_geodesic_gap_apart_in_score_order(k):
 
 def test_nms_skips_a_neighbour_of_the_peak_and_honours_first():
     G = 10
-    cells = cell_rotations(G)
+    cells = grid_rotations(G)
     ang = geodesic_angle(cells[0], cells)
     near = int(torch.nonzero((ang > 0) & (ang < 0.3))[0])
     far = int(ang.argmax())

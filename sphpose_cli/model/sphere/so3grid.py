@@ -155,9 +155,7 @@ def soft_targets(R_targets: torch.Tensor, G: int, sigma: float, chunk: int = 1 <
 
 def orbit_cell_mask(R_targets: torch.Tensor, G: int) -> torch.Tensor:
     """Cells of a set of rotations: (B, M, 3, 3) -> (B, G^3) bool, True at each member's nearest
-    cell (members sharing a cell mark it once). Nearest = largest ``tr(g_i^T R)``, the rule of
-    :func:`R_to_index`, here as one matmul with the cells' matrices (many members at once)."""
+    cell (:func:`R_to_index`; members sharing a cell mark it once)."""
     B, M = R_targets.shape[:2]
-    flat = R_targets.detach().to("cpu", torch.float64).reshape(B * M, 9)
-    idx = (flat @ grid_rotations(G).reshape(-1, 9).T).argmax(dim=1).reshape(B, M)
+    idx = R_to_index(R_targets.detach().to("cpu", torch.float64).reshape(B * M, 3, 3), G).reshape(B, M)
     return torch.zeros(B, G ** 3, dtype=torch.bool).scatter_(1, idx, True)
