@@ -12,12 +12,12 @@ from sphpose_cli.config.load import (HASH_EXCLUDE, INFERENCE_KEYS, LEGACY_KEYS, 
                                      config_hash, config_to_dict, load_config, parse_override, read_config_file,
                                      with_inference_overrides)
 from sphpose_cli.config.profiles import PROFILE_TABLE, PROFILES
-from sphpose_cli.config.sections import (MATCHINGS, SPHERE_GRIDS, DataConfig, GraphConfig, SegConfig,
+from sphpose_cli.config.sections import (MATCHINGS, SAMPLERS, SPHERE_GRIDS, DataConfig, GraphConfig, SegConfig,
                                          SphereConfig)
 from sphpose_cli.config.tree import (SECTIONS, Config, LossConfig, MnistConfig, ModelConfig, TrainConfig,
                                      profile_config)
 
-__all__ = ["HASH_EXCLUDE", "INFERENCE_KEYS", "LEGACY_KEYS", "MATCHINGS", "PROFILES", "PROFILE_TABLE", "RUN_KEYS",
+__all__ = ["HASH_EXCLUDE", "INFERENCE_KEYS", "LEGACY_KEYS", "MATCHINGS", "PROFILES", "SAMPLERS", "PROFILE_TABLE", "RUN_KEYS",
            "SECTIONS", "SPHERE_GRIDS", "Config", "DataConfig", "GraphConfig", "LossConfig", "MnistConfig",
            "ModelConfig", "SegConfig", "SphereConfig", "TrainConfig", "check_device", "config_from_dict",
            "config_hash", "config_to_dict", "load_config", "parse_override", "profile_config",

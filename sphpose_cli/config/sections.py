@@ -17,6 +17,7 @@ from sphpose_cli.config.profiles import profile_fields
 SPHERE_GRIDS = (10, 20, 60, 120)
 SPHERE_ACTS = ("relu", "softplus", "square", "identity")
 MATCHINGS = ("bipartite", "closest")
+SAMPLERS = ("poisson", "stratified")
 
 
 class Section:

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 from sphpose_cli.config import checks as check
 from sphpose_cli.config.profiles import PROFILES, profile_fields
-from sphpose_cli.config.sections import DataConfig, GraphConfig, SegConfig, Section, SphereConfig
+from sphpose_cli.config.sections import SAMPLERS, DataConfig, GraphConfig, SegConfig, Section, SphereConfig
 
 
 #: ``loss.sym_target`` values
@@ -91,7 +91,7 @@ class ModelConfig(Section):
     def __post_init__(self) -> None:
         k = self.key
         for name, allowed in (("regression", ("graph", "cnn")), ("target", ("keypoints", "parameter")),
-                              ("sampler", ("poisson", "stratified"))):
+                              ("sampler", SAMPLERS)):
             check.one_of(k(name), getattr(self, name), allowed)
         for name in ("use_sphere", "use_depth", "refine", "icp", "oracle_masks", "coarse_feature",
                      "kp_relative", "t_from_centre"):

@@ -12,6 +12,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
+from sphpose_cli.config import MATCHINGS
 from sphpose_cli.errors import SphposeError
 
 # Cost added to pairs outside a vertex's top-N. Larger than any pixel distance, so the
@@ -79,7 +80,7 @@ def match(vertices_uv: np.ndarray, samples_uv: np.ndarray, top_n: int, method: s
         return match_bipartite(vertices_uv, samples_uv, top_n)
     if method == "closest":
         return match_closest(vertices_uv, samples_uv)
-    raise SphposeError(f"unknown matching {method!r}; expected 'bipartite' or 'closest'")
+    raise SphposeError(f"unknown matching {method!r}; expected one of {MATCHINGS}")
 
 
 def assignment_cost(vertices_uv: np.ndarray, samples_uv: np.ndarray, assign: np.ndarray) -> float:

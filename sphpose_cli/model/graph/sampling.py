@@ -17,11 +17,11 @@ import numpy as np
 import torch
 from scipy.stats import qmc
 
+from sphpose_cli.config import SAMPLERS
 from sphpose_cli.errors import SphposeError
 from sphpose_cli.model.crops import grid_sample_per_image
 
 #: ``model.sampler`` values: scipy's Poisson-disc (the paper's) or the stratified stand-in.
-SAMPLERS = ("poisson", "stratified")
 
 # Bridson's maximal Poisson-disc sets in 2D hold about 0.55–0.65 points per r² of area;
 # aiming at 0.5 leaves a margin so that one fill usually yields ≥ n points.
