@@ -62,6 +62,21 @@ def _remove_stale(folder: Path, pattern: re.Pattern, legacy: re.Pattern | None =
                     pass
 
 
+# Temporary files of atomic_path: ``.<stem>.<pid>.<mkstemp's 8 characters><suffix>.tmp<suffix>``.
+_TMP_FILE = re.compile(r"^\..*?\.(\d+)\.[a-z0-9_]{8}(\.[^.]*)?\.tmp(\.[^.]*)?$")
+_SWEPT: set[str] = set()
+
+
+def _sweep_temp_files(folder: Path) -> None:
+    """Remove temporary files that dead writers left in ``folder``, once per folder and process:
+    a dataset writer puts thousands of files into one folder, and a scan per file would make
+    writing it quadratic (a writer's own live files are never stale)."""
+    key = os.path.abspath(folder)
+    if key not in _SWEPT:
+        _remove_stale(folder, _TMP_FILE)
+        _SWEPT.add(key)
+
+
 @contextmanager
 def _disk_full_named(path: Path) -> Iterator[None]:
     """Re-raise a failure of the block as ``OSError(ENOSPC)`` naming ``path`` when its file system
@@ -170,7 +185,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     path = Path(path)
     _mkdirs(path.parent)
     suffix = f"{path.suffix}.tmp{path.suffix}"
-    _remove_stale(path.parent, re.compile(rf"^\.{re.escape(path.stem)}\.(\d+)\.[^.]+{re.escape(suffix)}$"))
+    _sweep_temp_files(path.parent)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.{os.getpid()}.", suffix=suffix, dir=path.parent)
     os.close(fd)
     tmp_path = Path(tmp)
