@@ -23,27 +23,19 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 JPEG_MAGIC = b"\xff\xd8"
 
 
-def check_complete(path: str | Path, what: str = "image") -> None:
-    """Raise :class:`InputError` unless ``path`` is a file whose PNG/JPEG ends where it should.
-
-    Reads the first 8 and last 32 bytes only: a PNG must end with its ``IEND`` chunk, a JPEG with
-    the end-of-image marker ``FF D9`` (trailing zero padding allowed). Truncated files fail here,
-    before a decoder prints warnings and returns a partly grey image. Other formats pass.
-    """
-    path = Path(path)
+def _read_bytes(path: Path, what: str) -> bytes:
     try:
-        with open(path, "rb") as fh:
-            head = fh.read(8)
-            fh.seek(0, 2)
-            size = fh.tell()
-            fh.seek(max(size - 32, 0))
-            tail = fh.read()
+        return path.read_bytes()
     except FileNotFoundError:
         raise InputError(path, f"{what} not found") from None
     except IsADirectoryError:
         raise InputError(path, f"{what} is a folder, not a file") from None
     except OSError as exc:
         raise InputError(path, f"cannot read {what} ({exc.strerror})") from None
+
+
+def _check_ends(path: Path, head: bytes, tail: bytes, what: str) -> None:
+    """A PNG must end with its ``IEND`` chunk, a JPEG with ``FF D9`` (zero padding allowed)."""
     if head.startswith(PNG_MAGIC):
         if b"IEND" not in tail:
             raise InputError(path, f"truncated PNG {what} (no IEND chunk at the end)")
@@ -52,14 +44,37 @@ def check_complete(path: str | Path, what: str = "image") -> None:
             raise InputError(path, f"truncated JPEG {what} (no end-of-image marker)")
 
 
+def check_complete(path: str | Path, what: str = "image") -> None:
+    """Raise :class:`InputError` unless ``path`` is a file whose PNG/JPEG ends where it should.
+
+    Reads the first 8 and last 32 bytes only (for checkers that do not decode): truncated files
+    fail here, before a decoder prints warnings and returns a partly grey image. Other formats pass.
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+            fh.seek(0, 2)
+            fh.seek(max(fh.tell() - 32, 0))
+            tail = fh.read()
+    except FileNotFoundError:
+        raise InputError(path, f"{what} not found") from None
+    except IsADirectoryError:
+        raise InputError(path, f"{what} is a folder, not a file") from None
+    except OSError as exc:
+        raise InputError(path, f"cannot read {what} ({exc.strerror})") from None
+    _check_ends(path, head, tail, what)
+
 
 def _imread(path: str | Path, what: str) -> np.ndarray:
-    """``cv2.imread(path, IMREAD_UNCHANGED)`` of a complete file (:func:`check_complete`); a
-    missing, truncated or undecodable file is an InputError (checked here, so OpenCV prints no
-    warning of its own)."""
+    """Decode ``path`` (``IMREAD_UNCHANGED``) from one read of its bytes, checked complete first
+    (:func:`check_complete`'s rule); a missing, truncated or undecodable file is an InputError
+    (checked here, so OpenCV prints no warning of its own)."""
     cv2 = _cv2()
-    check_complete(path, what)
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    path = Path(path)
+    buf = _read_bytes(path, what)
+    _check_ends(path, buf[:8], buf[-32:], what)
+    img = cv2.imdecode(np.frombuffer(buf, np.uint8), cv2.IMREAD_UNCHANGED) if buf else None
     if img is None:
         raise InputError(path, f"cannot read {what} (not an image OpenCV can decode)")
     return img
