@@ -161,12 +161,12 @@ class PoseDataset(torch.utils.data.Dataset):
             raise InputError(rgb_path, f"image is {W}x{H} but the model expects "
                                        f"{self.image_size[0]}x{self.image_size[1]} (W x H)")
         dpath = ds.depth_path(split, scene, im)
-        if dpath.is_file():
-            depth = ds.read_depth_m(split, scene, im)
-        elif self.use_depth:
-            raise InputError(dpath, missing_what(dpath, "depth image"))
-        else:  # model.use_depth = false: the RGB-only path never reads depth
+        if not self.use_depth:  # model.use_depth = false: the RGB-only path never reads depth
             depth = np.zeros((H, W), np.float32)
+        elif dpath.is_file():
+            depth = ds.read_depth_m(split, scene, im)
+        else:
+            raise InputError(dpath, missing_what(dpath, "depth image"))
         if depth.shape != (H, W):
             raise InputError(dpath, f"depth is {depth.shape[1]}x{depth.shape[0]}, rgb is {W}x{H}")
         if self.train:

@@ -96,9 +96,6 @@ def load_run(run_dir: str | Path, device: str = "cpu", factory: Factory | None =
     except RuntimeError as exc:
         raise SphposeError(f"{path}: checkpoint does not fit the network of its config "
                            f"({str(exc).splitlines()[0][:120]})") from None
-    from sphpose_cli.engine.distributed import check_device
-
-    check_device(device)
     dev = torch.device(device)
     model.to(dev).eval()
     if infer_cfg is not None:
@@ -353,14 +350,12 @@ def run_infer(run_dir: str | Path, out: str | Path, rgb: str | Path | None = Non
     Raises:
         SphposeError / InputError: any bad input, before the run is loaded or anything is written.
     """
-    from sphpose_cli.engine.distributed import check_device
     from sphpose_cli.utils.atomic import check_output_dir, check_output_file, removed_on_error
 
     if (rgb is None) == (data is None):
         raise SphposeError("give either --rgb IMG --K fx,fy,cx,cy (one frame) or --data DIR [--split S] (a split)")
     if rgb is not None and K is None:
         raise SphposeError("--rgb needs --K fx,fy,cx,cy (the camera intrinsics of that image, pixels)")
-    check_device(device)
     overrides = [*overrides, *(["model.oracle_masks=true"] if oracle_masks else [])]
     if rgb is None:
         check_output_file(out)
