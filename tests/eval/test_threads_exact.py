@@ -15,8 +15,29 @@ from sphpose_cli.geometry.rotations import random_rotations
 
 
 def test_default_threads_are_every_available_core():
-    assert M.default_threads() == len(os.sched_getaffinity(0))
-    assert M.PointIndex(np.zeros((4, 3))).workers == M.default_threads()
+    assert M.PointIndex(np.zeros((4, 3))).workers == len(os.sched_getaffinity(0))
+
+
+@pytest.mark.skipif(M._PyKDTree is None, reason="pykdtree not installed")
+def test_pykdtree_queries_run_under_the_index_thread_count(monkeypatch):
+    """The OpenMP pool is set to ``workers`` while pykdtree queries, and restored after."""
+    from threadpoolctl import threadpool_info
+
+    def omp():
+        return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "openmp"}
+
+    before = omp()
+    idx = M.PointIndex(np.random.default_rng(0).normal(size=(50, 3)), backend="pykdtree", workers=1)
+    seen = []
+    real = idx._tree.query
+
+    def spy(*a, **k):
+        seen.append(omp())
+        return real(*a, **k)
+
+    monkeypatch.setattr(idx, "_tree", type("T", (), {"query": staticmethod(spy)})())
+    idx.nearest(np.zeros((3, 3)))
+    assert seen == [{1}] and omp() == before
 
 
 @pytest.mark.parametrize("backend", ["scipy"] + (["pykdtree"] if M._PyKDTree is not None else []))
