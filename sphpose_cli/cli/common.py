@@ -114,14 +114,12 @@ class RichProgress:
     """The CLI's :class:`~sphpose_cli.utils.progress.Progress`: one rich bar per stage, with the
     count, the rate (``unit``/s), elapsed and remaining time and the status text."""
 
-    def __init__(self, unit: str = "items", transient: bool = False, enabled: bool = True):
-        self.unit, self.transient, self.enabled = unit, transient, enabled
+    def __init__(self, unit: str = "items", transient: bool = False):
+        self.unit, self.transient = unit, transient
         self.bar = None
         self.task = None
 
     def start(self, total: int | None, desc: str, done: int = 0) -> None:
-        if not self.enabled:
-            return
         if self.bar is None:
             from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn,
                                        TimeElapsedColumn, TimeRemainingColumn)
@@ -145,8 +143,6 @@ class RichProgress:
             self.bar.update(self.task, advance=n, **({"status": status} if status else {}))
 
     def message(self, text: str) -> None:
-        if not self.enabled:
-            return
         (self.bar.console if self.bar is not None else console).print(text, markup=False, highlight=False,
                                                                        soft_wrap=True)
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterator, Protocol, Sequence, runtime_checkable
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Protocol, Sequence
 
 from sphpose_cli.config import RUN_KEYS, Config
 from sphpose_cli.errors import InputError, SphposeError
@@ -28,7 +28,6 @@ if TYPE_CHECKING:   # annotations only: importing this module stays cheap (no to
 RESUMABLE_KEYS = ("train.epochs", "data.workers", "train.log_every", "data.image_size")
 
 
-@runtime_checkable
 class RunMeta(Protocol):
     """The dataset facts a run keeps in its checkpoint (:class:`sphpose_cli.model.meta.DatasetMeta`):
     obj_ids / names per object, model_points obj_id → (N, 3) metres, diameters_m, image_size (W, H)."""
@@ -43,7 +42,6 @@ class RunMeta(Protocol):
     def to_dict(self) -> dict: ...
 
 
-@runtime_checkable
 class PoseModel(Protocol):
     """The network the engine trains and runs (:class:`sphpose_cli.model.network.PoseNet`): a
     ``torch.nn.Module`` whose ``forward(batch)`` returns a dict with a scalar ``"loss"`` and whose

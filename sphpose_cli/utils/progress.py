@@ -14,10 +14,9 @@ A function may start several stages one after the other (``prepare``: validate, 
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import Protocol
 
 
-@runtime_checkable
 class Progress(Protocol):
     """Receiver of a loop's progress (see the module docstring)."""
 

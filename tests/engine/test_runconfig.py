@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import dataclasses
 
 import pytest
 
 from sphpose_cli.config import config_to_dict, load_config
-from sphpose_cli.engine.runconfig import (PoseModel, RunMeta, batch_size_of, default_factory, diff_configs,
+from sphpose_cli.engine.runconfig import (batch_size_of, default_factory, diff_configs,
                                           workers_of)
 from sphpose_cli.errors import SphposeError
 
@@ -25,19 +24,8 @@ def test_the_real_factory_builds_posenet_and_datasetmeta():
         keypoints={1: rng.normal(size=(9, 3)) * 0.03}, diameters_m={1: 0.1}, mean_depth_m=0.5,
         image_size=(64, 48)).to_dict())
     model = fx.build_model(load_config("mini", overrides=["sphere.head=mlp"]), meta)
-    assert isinstance(meta, DatasetMeta) and isinstance(meta, RunMeta)
-    assert isinstance(model, PoseNet) and isinstance(model, PoseModel)
-    with pytest.raises(dataclasses.FrozenInstanceError):
-        fx.build_model = None
-
-
-def test_the_test_stand_ins_follow_the_protocols(factory, toy_data):
-    from sphpose_cli.data.bop import BopDataset
-
-    cfg = load_config("mini")
-    meta = factory.make_meta(BopDataset(toy_data), cfg)
-    assert isinstance(meta, RunMeta) and isinstance(factory.build_model(cfg, meta), PoseModel)
-    assert not isinstance(object(), PoseModel) and not isinstance(object(), RunMeta)
+    assert isinstance(meta, DatasetMeta) and isinstance(model, PoseNet)
+    assert meta.obj_ids == [1] and model.meta is meta
 
 
 def test_batch_size_and_workers_come_from_their_one_field():
