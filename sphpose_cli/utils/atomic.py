@@ -241,7 +241,9 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     """
     path = Path(path)
     _mkdirs(path.parent)
-    _remove_stale(path.parent, re.compile(rf"^\.{re.escape(path.name)}\.(\d+)\.[^.]+\.tmp$"))
+    # legacy: names of writers from before the pid was in them (``.<name>.<random>.tmp``)
+    _remove_stale(path.parent, re.compile(rf"^\.{re.escape(path.name)}\.(\d+)\.[^.]+\.tmp$"),
+                  legacy=re.compile(rf"^\.{re.escape(path.name)}\.[^.]+\.tmp$"))
     tmp = _mkdtemp(f".{path.name}.", ".tmp", path.parent)
     try:
         with _disk_full_named(path):

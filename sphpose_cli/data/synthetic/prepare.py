@@ -221,10 +221,7 @@ def prepare_synthetic(out: str | Path, profile: str = "mini", seed: int = 0, mod
             with atomic_dir(out / "models") as tmp:
                 write_models(tmp, meshes)
         write_camera_json(out, prof.K, prof.width, prof.height, prof.depth_scale)
-        # ---- scenes
-        for split, _ in SPLITS:
-            for stale in (out / split).glob(".*.tmp") if (out / split).is_dir() else []:
-                shutil.rmtree(stale, ignore_errors=True)
+        # ---- scenes (a killed scene's temporary folder is swept by its own atomic_dir, pid-aware)
         todo = [j for j in jobs if not (out / j.split / f"{j.scene_id:06d}" / "scene_gt_info.json").is_file()]
         done = total - sum(j.n_frames for j in todo)
         progress.start(total, "render", done=done)
