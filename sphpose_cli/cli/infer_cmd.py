@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from sphpose_cli.cli.common import DataOpt, DeviceOpt, OutOpt, RichProgress, SetOpt, command, console, fail
+from sphpose_cli.cli.common import DataOpt, DeviceOpt, OutOpt, RichProgress, SetOpt, command, console
 from sphpose_cli.cli.main import app
 
 
@@ -30,8 +29,6 @@ def infer_cmd(
     """Estimate poses with a trained run: one frame (--rgb, --K; --out is a folder for poses.json
     and overlay.png) or a whole split (--data; --out is the BOP CSV file). --set takes
     inference-time keys only (model.icp, model.refine, model.use_depth, graph.vote_cap, ...)."""
-    if not (math.isfinite(depth_scale) and depth_scale > 0):
-        fail(f"--depth-scale must be a positive number of mm per depth unit, got {depth_scale}")
     from sphpose_cli.engine.infer import run_infer
 
     with RichProgress(unit="frames", transient=True) as progress:

@@ -356,6 +356,7 @@ def run_infer(run_dir: str | Path, out: str | Path, rgb: str | Path | None = Non
         raise SphposeError("give either --rgb IMG --K fx,fy,cx,cy (one frame) or --data DIR [--split S] (a split)")
     if rgb is not None and K is None:
         raise SphposeError("--rgb needs --K fx,fy,cx,cy (the camera intrinsics of that image, pixels)")
+    check_depth_scale(depth_scale_mm)  # refused even without --depth: a bad value is a bad command
     overrides = [*overrides, *(["model.oracle_masks=true"] if oracle_masks else [])]
     if rgb is None:
         check_output_file(out)
@@ -368,8 +369,6 @@ def run_infer(run_dir: str | Path, out: str | Path, rgb: str | Path | None = Non
     for path, what in ((rgb, "colour image"), (depth, "depth image")):
         if path is not None and not Path(path).is_file():
             raise InputError(path, f"{what} not found" if not Path(path).exists() else f"{what} is not a file")
-    if depth is not None:
-        check_depth_scale(depth_scale_mm)
     loaded = load_run(run_dir, device=device, overrides=overrides)
     poses = infer_frame(loaded, Path(rgb), Kmat, Path(out), depth_path=None if depth is None else Path(depth),
                         depth_scale_mm=depth_scale_mm)
