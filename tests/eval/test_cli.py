@@ -196,7 +196,9 @@ def test_eval_reports_scoring_progress(toy, preds_csv, tmp_path):
     log = ProgressLog()
     summary = run_eval(toy, preds_csv, table="ycb", out_dir=tmp_path / "out", plots=False, progress=log)
     starts = log.of("start")
-    assert [s[2] for s in starts] == ["score"] and starts[0][1] == summary["found"] == 17
-    assert log.done_per_stage() == {"score": 17}
-    assert len(log.of("advance")) == 3                                 # one per object
-    assert {a[2] for a in log.of("advance")} == {"toy_box", "toy_cylinder", "toy_lshape"}
+    n_rows = len(preds_csv.read_text().strip().splitlines()) - 1     # one prediction per found instance
+    names = {o.name for o in toy.objects.values()}
+    assert [s[2] for s in starts] == ["score"] and starts[0][1] == summary["found"] == n_rows
+    assert log.done_per_stage() == {"score": n_rows}
+    assert len(log.of("advance")) == len(names)                      # one per object
+    assert {a[2] for a in log.of("advance")} == names
