@@ -5,6 +5,7 @@ Colour images are returned as RGB uint8 (H, W, 3) — OpenCV's BGR stays inside 
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,15 @@ def _cv2():
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 JPEG_MAGIC = b"\xff\xd8"
+
+
+def png_ihdr(head: bytes) -> tuple[int, int, int, int] | None:
+    """(width, height, bit depth, colour type) from a file's first 26 bytes when it is a PNG
+    (signature + IHDR chunk), else None."""
+    if len(head) < 26 or not head.startswith(PNG_MAGIC) or head[12:16] != b"IHDR":
+        return None
+    w, h = struct.unpack(">II", head[16:24])
+    return int(w), int(h), head[24], head[25]
 
 
 def _read_bytes(path: Path, what: str) -> bytes:

@@ -9,14 +9,13 @@ the source's entries plus the manifest (nothing copied).
 from __future__ import annotations
 
 import os
-import struct
 from pathlib import Path
 
 import numpy as np
 
 from sphpose_cli.data.bop import BopDataset, load_json
 from sphpose_cli.data.convert.common import Report, check_K, check_pose, image_size, read_any
-from sphpose_cli.data.images import PNG_MAGIC, check_complete
+from sphpose_cli.data.images import check_complete, png_ihdr
 from sphpose_cli.data.ply import read_ply
 from sphpose_cli.data.convert.linemod_source import OBJECTS as LM_OBJECTS
 from sphpose_cli.data.convert.ycb_source import SYMMETRIC_NAMES, read_image_set
@@ -74,11 +73,10 @@ def png_header(path: Path, what: str) -> tuple[int, int, int, int]:
     """(width, height, bit depth, colour type) of a complete PNG, from its first and last bytes."""
     check_complete(path, what)
     with open(path, "rb") as fh:
-        head = fh.read(26)
-    if not head.startswith(PNG_MAGIC) or head[12:16] != b"IHDR":
+        ihdr = png_ihdr(fh.read(26))
+    if ihdr is None:
         raise InputError(path, f"{what} is not a PNG image")
-    w, h = struct.unpack(">II", head[16:24])
-    return int(w), int(h), head[24], head[25]
+    return ihdr
 
 
 def check_depth_header(path: Path, w: int, h: int) -> None:

@@ -16,7 +16,6 @@ import hashlib
 import json
 import os
 import shutil
-import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
@@ -24,6 +23,7 @@ from typing import Callable, Iterable, Iterator
 import numpy as np
 
 from sphpose_cli.data.bop import CameraInfo, GtInstance, write_scene
+from sphpose_cli.data.images import png_ihdr
 from sphpose_cli.errors import InputError, SphposeError
 from sphpose_cli.utils.atomic import write_json
 
@@ -82,10 +82,10 @@ def image_size(path: Path) -> tuple[int, int, int]:
             head = fh.read(33)
     except OSError as exc:
         raise InputError(path, f"cannot read image ({exc.strerror})") from None
-    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
-        w, h = struct.unpack(">II", head[16:24])
-        channels = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}.get(head[25], 0)
-        return int(w), int(h), channels
+    ihdr = png_ihdr(head)
+    if ihdr is not None:
+        w, h, _, ctype = ihdr
+        return w, h, {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}.get(ctype, 0)
     try:
         from PIL import Image
 
