@@ -33,9 +33,18 @@ def png_ihdr(head: bytes) -> tuple[int, int, int, int] | None:
     return int(w), int(h), head[24], head[25]
 
 
-def _read_bytes(path: Path, what: str) -> bytes:
+def _read(path: Path, what: str, ends_only: bool = False) -> tuple[bytes, bytes]:
+    """(head, tail) of ``path``: the whole file as both (``ends_only=False``), or its first 8 and
+    last 32 bytes; an unreadable file is an InputError naming ``what``."""
     try:
-        return path.read_bytes()
+        if not ends_only:
+            buf = path.read_bytes()
+            return buf, buf
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+            fh.seek(0, 2)
+            fh.seek(max(fh.tell() - 32, 0))
+            return head, fh.read()
     except FileNotFoundError:
         raise InputError(path, f"{what} not found") from None
     except IsADirectoryError:
@@ -61,19 +70,8 @@ def check_complete(path: str | Path, what: str = "image") -> None:
     fail here, before a decoder prints warnings and returns a partly grey image. Other formats pass.
     """
     path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(8)
-            fh.seek(0, 2)
-            fh.seek(max(fh.tell() - 32, 0))
-            tail = fh.read()
-    except FileNotFoundError:
-        raise InputError(path, f"{what} not found") from None
-    except IsADirectoryError:
-        raise InputError(path, f"{what} is a folder, not a file") from None
-    except OSError as exc:
-        raise InputError(path, f"cannot read {what} ({exc.strerror})") from None
-    _check_ends(path, head, tail, what)
+    head, tail = _read(path, what, ends_only=True)
+    _check_ends(path, head, tail[-32:], what)
 
 
 def _imread(path: str | Path, what: str) -> np.ndarray:
@@ -82,7 +80,7 @@ def _imread(path: str | Path, what: str) -> np.ndarray:
     (checked here, so OpenCV prints no warning of its own)."""
     cv2 = _cv2()
     path = Path(path)
-    buf = _read_bytes(path, what)
+    buf, _ = _read(path, what)
     _check_ends(path, buf[:8], buf[-32:], what)
     img = cv2.imdecode(np.frombuffer(buf, np.uint8), cv2.IMREAD_UNCHANGED) if buf else None
     if img is None:
