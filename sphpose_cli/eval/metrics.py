@@ -76,23 +76,19 @@ def default_threads() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-_CONTROLLER = []  # one threadpoolctl controller, made on first use (it scans the loaded libraries)
-
-
 def _openmp_threads(n: int):
-    """Context: OpenMP (pykdtree's libgomp) runs ``n`` threads; a no-op without threadpoolctl."""
-    if not _CONTROLLER:
-        try:
-            from threadpoolctl import ThreadpoolController
-        except ImportError:  # pragma: no cover - threadpoolctl is a dependency
-            _CONTROLLER.append(None)
-        else:
-            _CONTROLLER.append(ThreadpoolController())
-    if _CONTROLLER[0] is None:  # pragma: no cover
+    """Context: OpenMP (pykdtree's libgomp) runs ``n`` threads; a no-op without threadpoolctl.
+
+    A fresh ``threadpool_limits`` per call on purpose: a controller made once would miss OpenMP
+    libraries loaded after it (torch's), and its library scan is small next to a batch of queries.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
         import contextlib
 
         return contextlib.nullcontext()
-    return _CONTROLLER[0].limit(limits=n, user_api="openmp")
+    return threadpool_limits(limits=n, user_api="openmp")
 
 
 # --------------------------------------------------------------------------- single pose
