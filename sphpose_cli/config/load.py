@@ -43,6 +43,16 @@ LEGACY_KEYS: dict[str, str | None] = {
 #: keys ``sphpose infer --set`` may change on a trained run: read after the weights (masks,
 #: graph initialisation, voting, fitting, ICP, the coarse/refined read-out); no parameter's shape
 #: or meaning depends on them.
+# Fields added after runs were first written (issue #13) whose profile values differ from their
+# defaults: a resolved config that lacks one was trained with its default (the paper's
+# behaviour), not with what the profile sets today (``config_from_dict``).
+SINCE_KEYS = ("data.inplane_rot_deg", "sphere.norm", "model.crop_input", "model.zoom_size", "model.zoom_widths",
+              "model.kp_anchor", "model.max_graph_instances", "train.seg_frames", "train.object_steps",
+              "train.object_seg_frames",
+              "loss.sym_target",
+              "loss.sym_steps", "loss.sph_soft_sigma_deg")
+_ALWAYS_WRITTEN = (("model", "crop_size"), ("seg", "widths"), ("train", "epochs"), ("graph", "grid_size"))
+
 INFERENCE_KEYS = frozenset({
     "model.refine", "model.icp", "model.oracle_masks", "model.use_depth", "model.mask_depth_band",
     "model.min_mask_px", "model.t_from_centre", "model.sampler",
@@ -208,8 +218,27 @@ def config_from_dict(d: dict, profile: str | None = None) -> Config:
         raise SphposeError(f"unknown profile {prof!r}; expected one of {', '.join(PROFILES)}")
     base = profile_config(prof)
     merged = _merge(config_to_dict(base), d)
+    if _is_resolved(d):
+        # a run's resolved config written before these fields existed: it was trained with the
+        # behaviour they default to, whatever the profile sets today
+        for key in SINCE_KEYS:
+            sect, name = key.split(".")
+            if name not in d.get(sect, {}):
+                merged[sect][name] = _field_default(sect, name)
     merged["profile"] = prof
     return _build(base, merged, "")
+
+
+def _is_resolved(d: dict) -> bool:
+    """Whether ``d`` is a whole resolved config (a run's ``config.json`` or checkpoint) rather
+    than a user's partial file: it has the fields every resolved config has always written."""
+    return all(isinstance(d.get(sect), dict) and name in d[sect] for sect, name in _ALWAYS_WRITTEN)
+
+
+def _field_default(section: str, name: str):
+    """The dataclass default of ``section.name`` (the paper's value)."""
+    f = {f.name: f for f in dataclasses.fields(SECTIONS[section])}[name]
+    return f.default if f.default is not dataclasses.MISSING else f.default_factory()
 
 
 # --------------------------------------------------------------------------- files and overrides

@@ -18,12 +18,27 @@ PROFILES = ("mini", "small", "paper")
 _CPU_SEG = dict(widths=(16, 32, 64, 96), psp_channels=96, psp_bins=(1, 2, 4), up_channels=(48, 24, 16),
                 feat_channels=32, taps=(4, 2, 1))
 
+# The CPU profiles' training recipe (issue #13; docs/network.md, "What our own choices bought"):
+# the per-object stage reads 64² zoom-in crops of RGB + mask + depth through its own CNN
+# (model.crop_input) and its keypoints are anchored on the coarse pose (model.kp_anchor); frames
+# are rolled about the optical axis (data.inplane_rot_deg); SO3Norm in the spherical head;
+# canonical members of symmetric objects' orbits as targets; 64 objects a step, the graph on 8
+# of them; and an object phase on cached GT crops before the epochs (train.object_steps).
+_RECIPE = dict(data=dict(inplane_rot_deg=180.0), sphere=dict(norm=True),
+               model=dict(crop_input="image", kp_anchor=True, max_train_instances=64, max_graph_instances=8),
+               loss=dict(sym_target="canonical", w_sph=1.0), train=dict(batch_size=16))
+
+
+def _with_recipe(table: dict) -> dict:
+    return {sect: {**_RECIPE.get(sect, {}), **fields} for sect, fields in {**_RECIPE, **table}.items()}
+
+
 PROFILE_TABLE: dict[str, dict[str, dict]] = {
     # mini: tuned for `make demo` on 2 CPU cores (docs/network.md, "Profiles"): thin full- and
     # half-resolution decoder stages (they dominated the step time), a global object descriptor,
-    # a light spherical loss (its 8,000-way CE cannot generalise in a few hundred steps and its
-    # gradient is noise for the shared encoder), lr 4e-3, 14 epochs ≈ 660 steps.
-    "mini": {
+    # lr 4e-3, the recipe with 640 object steps (each with 8 segmentation frames), then 7 epochs
+    # of 20 steps.
+    "mini": _with_recipe({
         "data": dict(workers=1),
         "seg": dict(_CPU_SEG, dropout=0.0),
         # L = 4 (tests, ablations)
@@ -33,14 +48,14 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         "graph": dict(grid_size=10, num_samples=200, hidden_dim=32, layers_per_group=(1, 1, 1), vote_cap=300,
                       vote_seeds=48),
         "model": dict(crop_size=16, chamfer_points=200, loss_points=200, sampler="stratified",
-                      max_train_instances=16, global_feature=32, mask_depth_band=1.0),
-        "loss": dict(w_sph=0.2),
-        "train": dict(epochs=14, lr=4e-3, warmup_steps=20, val_every=7),
+                      global_feature=32, mask_depth_band=1.0),
+        "train": dict(epochs=7, lr=4e-3, warmup_steps=20, val_every=7, object_steps=640, object_seg_frames=8),
         # L = 6 with SO3Norm and a one-cycle schedule (issue #13: 0.45 -> 0.9 NR/R at L = 4 without)
         "mnist": dict(lmax=6, sphere_epochs=30, flat_epochs=5, n_train=500, n_test=200, s2_channels=8,
                       so3_channels=16, sphere_lr=1e-2, sphere_norm=True, sphere_schedule="onecycle"),
-    },
-    "small": {
+    }),
+    # small: the recipe with 4,000 object steps (not yet measured at this budget: issue #13)
+    "small": _with_recipe({
         # heads at 1/2 resolution (SegConfig.head_stride)
         "seg": dict(_CPU_SEG, dropout=0.1, head_stride=2),
         # L = 6
@@ -49,11 +64,11 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         # 14×14 grid (196 → 729 → 2,809 vertices), width 64
         "graph": dict(grid_size=14, num_samples=400, hidden_dim=64, vote_cap=500, vote_seeds=64),
         "model": dict(crop_size=24, chamfer_points=500, loss_points=300, sampler="stratified",
-                      max_train_instances=8, global_feature=32, mask_depth_band=1.0),
-        "train": dict(epochs=30),
+                      global_feature=32, mask_depth_band=1.0),
+        "train": dict(epochs=30, object_steps=4000),
         "mnist": dict(lmax=6, sphere_epochs=20, flat_epochs=10, sphere_lr=1e-2, sphere_norm=True,
                       sphere_schedule="onecycle"),
-    },
+    }),
     # paper: L = 10, 20×20 grid (400 → 1,521 → 5,929 vertices), width 192 (Table "GCN structure")
     "paper": {},
 }

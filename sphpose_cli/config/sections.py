@@ -41,7 +41,9 @@ class DataConfig(Section):
 
     image_size: (W, H) pixels; derived from the dataset (``DatasetMeta.image_size``), None until
         known. color_jitter: brightness/contrast/saturation jitter amplitude in [0, 1) (0 = off).
-    depth_noise_m: std of Gaussian depth noise, metres. workers: DataLoader worker processes
+    depth_noise_m: std of Gaussian depth noise, metres. inplane_rot_deg: training frames are
+        seen by the camera rolled about its optical axis by an angle uniform in ± this many
+        degrees (exact: ``data/inplane.py``; ours, issue #13; 0 = off). workers: DataLoader worker processes
         (0 = the main process). min_visib_fract / min_visib_px: instances below either are dropped
         from ``instances`` (kept in ``label``).
     """
@@ -51,6 +53,7 @@ class DataConfig(Section):
     image_size: tuple[int, int] | None = None
     color_jitter: float = 0.2
     depth_noise_m: float = 0.002
+    inplane_rot_deg: float = 0.0
     workers: int = 2
     min_visib_fract: float = 0.1
     min_visib_px: int = 20
@@ -60,6 +63,9 @@ class DataConfig(Section):
             check.sizes(self.key("image_size"), self.image_size, 2)
         check.fraction(self.key("color_jitter"), self.color_jitter, open_top=True)
         check.at_least(self.key("depth_noise_m"), self.depth_noise_m, 0, integer=False)
+        check.at_least(self.key("inplane_rot_deg"), self.inplane_rot_deg, 0, integer=False)
+        if self.inplane_rot_deg > 180:
+            raise check.bad(self.key("inplane_rot_deg"), "must be <= 180 (degrees)", self.inplane_rot_deg)
         check.at_least(self.key("workers"), self.workers, 0)
         check.fraction(self.key("min_visib_fract"), self.min_visib_fract)
         check.at_least(self.key("min_visib_px"), self.min_visib_px, 0)
@@ -132,6 +138,9 @@ class SphereConfig(Section):
         so3_channels: output channels of the four SO(3) correlations (last is 1: the logits).
         act: grid nonlinearity ("relu", "softplus", "square", "identity").
         act_grid: SO(3) grid size per Euler angle for the nonlinearity (0: 4 * lmax).
+        norm: an equivariant :class:`~sphpose_cli.model.sphere.layers.SO3Norm` after the S2 and
+            every hidden SO(3) correlation (ours, issue #13: the rotated-MNIST finding; off = the
+            paper's stack).
         mlp_hidden: hidden width of the MLP head.
         max_dense_logits: above B * G^3 elements, logits are never materialised at once
             (loss and argmax stream over beta chunks).
@@ -149,6 +158,7 @@ class SphereConfig(Section):
     so3_channels: tuple[int, ...] = field(default=(32, 32, 32, 1))
     act: str = "relu"
     act_grid: int = 0
+    norm: bool = False
     mlp_hidden: int = 256
     max_dense_logits: int = 1 << 24
 
@@ -167,6 +177,7 @@ class SphereConfig(Section):
             raise check.bad(self.key("so3_channels"), "must end with 1 (the logit channel)", self.so3_channels)
         check.one_of(self.key("act"), self.act, SPHERE_ACTS)
         check.at_least(self.key("act_grid"), self.act_grid, 0)
+        check.flag(self.key("norm"), self.norm)
         check.positive(self.key("mlp_hidden"), self.mlp_hidden, integer=True)
         check.positive(self.key("max_dense_logits"), self.max_dense_logits, integer=True)
 

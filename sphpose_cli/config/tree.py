@@ -49,7 +49,10 @@ class ModelConfig(Section):
     loss_points: model points per object for the parameter (ADD-style) loss.
     min_mask_px: predicted masks with fewer pixels are not detections.
     max_train_instances: at most this many instances per batch enter the per-object losses
-        (a seeded random subset; 0 = all).
+        (a seeded random subset; 0 = all). max_graph_instances: of those, the graph stage (and
+        its Chamfer and keypoint losses) trains on the first this many only (0 = all; ours, issue
+        #13): the rotation head learns from many cheap crops per step, the costlier graph from a
+        few.
     sampler: ``poisson`` (scipy Poisson-disc, the paper's) | ``stratified`` (vectorised
         jittered-grid stand-in, ~100× faster; ``model/graph/sampling.py``).
     hypotheses: K ≥ 1 rotation hypotheses verified by depth at inference (ours, issue #13;
@@ -60,6 +63,17 @@ class ModelConfig(Section):
         radians each) apart, geodesically (> 0).
     hypothesis_inlier_m: an observed depth point is explained by a pose when the transformed
         model surface lies within this distance, metres (> 0).
+    crop_input: what the per-object stage reads (ours, issue #13): ``features`` (a
+        ``crop_size``² crop of the segmentation CNN's per-pixel features, the paper's) |
+        ``image`` (a ``zoom_size``² zoom-in crop of RGB + mask + depth through a small object
+        CNN, ``model/zoom.py``: the rotation head reads its stride-4 map, the graph its stride-4
+        and stride-2 maps).
+    zoom_size: side of the zoom-in crop, pixels (a multiple of 8). zoom_widths: the object CNN's
+        channels at strides 2, 4 and 8.
+    kp_anchor: keypoints anchored on the coarse pose (issue #13 item 4): every vertex's keypoint
+        offsets are the graph's residual plus the offsets to ``R_coarse · kp_model + t_coarse``
+        (``t_coarse`` from the baseline head, which is then built); the graph learns
+        corrections of the coarse pose. Off: the head predicts the keypoints on its own.
     """
 
     SECTION = "model"
@@ -83,18 +97,23 @@ class ModelConfig(Section):
     loss_points: int = 500
     min_mask_px: int = 20
     max_train_instances: int = 0
+    max_graph_instances: int = 0
     sampler: str = "poisson"
     hypotheses: int = 1
     hypothesis_nms_cells: float = 2.0
     hypothesis_inlier_m: float = 0.01
+    crop_input: str = "features"
+    zoom_size: int = 64
+    zoom_widths: tuple[int, int, int] = (16, 48, 64)
+    kp_anchor: bool = False
 
     def __post_init__(self) -> None:
         k = self.key
         for name, allowed in (("regression", ("graph", "cnn")), ("target", ("keypoints", "parameter")),
-                              ("sampler", SAMPLERS)):
+                              ("sampler", SAMPLERS), ("crop_input", ("features", "image"))):
             check.one_of(k(name), getattr(self, name), allowed)
         for name in ("use_sphere", "use_depth", "refine", "icp", "oracle_masks", "coarse_feature",
-                     "kp_relative", "t_from_centre"):
+                     "kp_relative", "t_from_centre", "kp_anchor"):
             check.flag(k(name), getattr(self, name))
         check.at_least(k("crop_size"), self.crop_size, 4)
         check.at_least(k("crop_margin"), self.crop_margin, 0, integer=False)
@@ -105,9 +124,15 @@ class ModelConfig(Section):
         check.positive(k("loss_points"), self.loss_points, integer=True)
         check.at_least(k("min_mask_px"), self.min_mask_px, 0)
         check.at_least(k("max_train_instances"), self.max_train_instances, 0)
+        check.at_least(k("max_graph_instances"), self.max_graph_instances, 0)
         check.at_least(k("hypotheses"), self.hypotheses, 1)
         check.positive(k("hypothesis_nms_cells"), self.hypothesis_nms_cells)
         check.positive(k("hypothesis_inlier_m"), self.hypothesis_inlier_m)
+        if isinstance(self.zoom_widths, list):
+            self.zoom_widths = tuple(self.zoom_widths)
+        if check.number(k("zoom_size"), self.zoom_size, integer=True) < 16 or self.zoom_size % 8:
+            raise check.bad(k("zoom_size"), "must be a multiple of 8, >= 16 (pixels)", self.zoom_size)
+        check.sizes(k("zoom_widths"), self.zoom_widths, 3)
 
 
 @dataclass
@@ -150,7 +175,18 @@ class TrainConfig(Section):
     epochs (0 = only after the last); log_every: a metrics line every this many steps.
     max_steps: a step budget (0 = off): training ends after min(max_steps, epochs × steps per
     epoch) optimiser steps, the last epoch cut short, and the LR schedule spans that total (used
-    by the ablation suites to fit a time budget; the paper trains whole epochs)."""
+    by the ablation suites to fit a time budget; the paper trains whole epochs).
+    seg_frames: with ``model.crop_input=image``, the segmentation CNN runs (and its loss is
+    taken) on only the first this many frames of each batch (0 = all; ours, issue #13): the
+    object stage reads every frame's objects from the images, so a large batch feeds many
+    objects to the pose branches at the segmentation cost of a few frames. Ignored with
+    ``crop_input=features`` (the crops need every frame's features).
+    object_steps: before the epochs, this many steps train the object CNN, the rotation head and
+    the baseline head alone on cached zoom-in crops of the training instances (GT masks, rolled
+    about their rays by ``±data.inplane_rot_deg``), ``max_train_instances`` a step
+    (``engine/object_phase.py``; ours, issue #13; 0 = off; needs ``model.crop_input=image``).
+    object_seg_frames: each object-phase step also trains the segmentation on this many augmented
+    frames (0 = the segmentation waits for the epochs)."""
 
     SECTION = "train"
 
@@ -166,6 +202,9 @@ class TrainConfig(Section):
     scheduler: str = "cosine"
     warmup_steps: int = 50
     max_steps: int = 0
+    seg_frames: int = 0
+    object_steps: int = 0
+    object_seg_frames: int = 0
 
     def __post_init__(self) -> None:
         k = self.key
@@ -181,6 +220,9 @@ class TrainConfig(Section):
         check.one_of(k("scheduler"), self.scheduler, ("cosine", "constant"))
         check.at_least(k("warmup_steps"), self.warmup_steps, 0)
         check.at_least(k("max_steps"), self.max_steps, 0)
+        check.at_least(k("seg_frames"), self.seg_frames, 0)
+        check.at_least(k("object_steps"), self.object_steps, 0)
+        check.at_least(k("object_seg_frames"), self.object_seg_frames, 0)
 
 
 @dataclass
@@ -199,6 +241,9 @@ class Config:
 
     def __post_init__(self) -> None:
         check.one_of("profile", self.profile, PROFILES)
+        if self.train.object_steps and self.model.crop_input != "image":
+            raise check.bad("train.object_steps", "needs model.crop_input=image (the object phase trains on "
+                            "zoom-in crops)", self.train.object_steps)
 
 
 #: the sections of :class:`Config`, in its order

@@ -28,6 +28,7 @@ import torch
 
 from sphpose_cli.data.bop import BopDataset
 from sphpose_cli.data.images import read_mask, read_rgb
+from sphpose_cli.data.inplane import roll_frame
 from sphpose_cli.errors import InputError, SphposeError
 
 Frame = tuple[str, int, int]  # (split, scene_id, im_id)
@@ -40,12 +41,15 @@ class AugmentParams:
     color_jitter: strength s in [0, 1): brightness and contrast factors in [1 - s, 1 + s],
         saturation in [1 - s, 1 + s], per-channel gain in [1 - s/4, 1 + s/4].
     depth_noise_m: std of additive Gaussian noise on valid depth pixels, metres.
+    inplane_rot_deg: the camera is rolled about its optical axis by an angle uniform in
+        ``±inplane_rot_deg`` degrees (:mod:`sphpose_cli.data.inplane`; 0 = off).
     min_visib_fract: instances less visible than this are dropped from ``instances``.
     min_visib_px: instances with fewer visible pixels are dropped from ``instances``.
     """
 
     color_jitter: float = 0.0
     depth_noise_m: float = 0.0
+    inplane_rot_deg: float = 0.0
     min_visib_fract: float = 0.1
     min_visib_px: int = 20
 
@@ -62,7 +66,8 @@ def augment_params(cfg) -> AugmentParams:
         return default
 
     return AugmentParams(float(get("color_jitter", 0.0)), float(get("depth_noise_m", 0.0)),
-                         float(get("min_visib_fract", 0.1)), int(get("min_visib_px", 20)))
+                         float(get("inplane_rot_deg", 0.0)), float(get("min_visib_fract", 0.1)),
+                         int(get("min_visib_px", 20)))
 
 
 # --------------------------------------------------------------------------- augmentations (pure)
@@ -174,10 +179,26 @@ class PoseDataset(torch.utils.data.Dataset):
             depth = noisy_depth(depth, self.aug.depth_noise_m, rng)
         K = ds.camera(split, scene, im).K
         label, instances = self._ground_truth(split, scene, im, (H, W))
+        if self.train and self.aug.inplane_rot_deg > 0:
+            theta = math.radians(float(rng.uniform(-self.aug.inplane_rot_deg, self.aug.inplane_rot_deg)))
+            rgb, depth, label, instances = self._rolled(rgb, depth, label, instances, K, theta)
         return {"rgb": torch.from_numpy(np.ascontiguousarray(rgb.transpose(2, 0, 1))),
                 "depth": torch.from_numpy(depth[None].astype(np.float32)),
                 "K": torch.from_numpy(K.astype(np.float32)),
                 "label": torch.from_numpy(label), "instances": instances, "frame": (split, scene, im)}
+
+    def _rolled(self, rgb, depth, label, instances, K, theta):
+        """The frame seen by the camera rolled by ``theta`` radians (:func:`roll_frame`);
+        instances that leave the frame below ``min_visib_px`` are dropped."""
+        masks = [inst["mask"].numpy() for inst in instances]
+        poses = [(inst["R_m2c"].numpy(), inst["t_m2c"].numpy()) for inst in instances]
+        rgb, depth, label, masks, poses = roll_frame(rgb, depth, label, masks, poses, K, theta)
+        kept = []
+        for inst, mask, (R, t) in zip(instances, masks, poses):
+            if int(mask.sum()) >= max(self.aug.min_visib_px, 1):
+                kept.append({**inst, "mask": torch.from_numpy(mask), "R_m2c": torch.from_numpy(R.astype(np.float32)),
+                             "t_m2c": torch.from_numpy(t.astype(np.float32))})
+        return rgb, depth, label, kept
 
     def _ground_truth(self, split: str, scene: int, im: int, hw: tuple[int, int]):
         """Class map (H, W) int64 and the kept instances of one frame (later masks win)."""

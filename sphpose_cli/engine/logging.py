@@ -8,6 +8,7 @@ written) and ``"world_size"``. On ``--resume`` the file is cut back to the check
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 from sphpose_cli.utils.atomic import atomic_path, write_text
@@ -34,6 +35,25 @@ class MetricsLog:
             return
         keep = [ln for ln in read_metrics(self.path) if int(ln.get("global_step", 0)) <= global_step]
         write_text(self.path, "".join(json.dumps(r) + "\n" for r in keep))
+
+
+class TrainClock:
+    """Training time, validation excluded, carried across resumes (the learning curve's x):
+    ``wall_s`` seconds of the loop and ``cpu_s`` CPU seconds of this process. ``tick()`` adds
+    the time since the last mark; ``mark()`` restarts it without adding (after validation)."""
+
+    def __init__(self, wall_s: float = 0.0, cpu_s: float = 0.0):
+        self.wall_s, self.cpu_s = wall_s, cpu_s
+        self.mark()
+
+    def mark(self) -> None:
+        self._at = (time.perf_counter(), time.process_time())
+
+    def tick(self) -> None:
+        wall, cpu = self._at
+        self.wall_s += time.perf_counter() - wall
+        self.cpu_s += time.process_time() - cpu
+        self.mark()
 
 
 def read_metrics(path: str | Path) -> list[dict]:
@@ -80,3 +100,57 @@ def plot_loss_curve(metrics_path: str | Path, out_png: str | Path) -> None:
     with atomic_path(out_png) as tmp:
         fig.savefig(tmp)
     plt.close(fig)
+
+
+#: columns of ``learning_curve.csv``
+CURVE_COLUMNS = ("train_min", "train_cpu_min", "epoch", "global_step", "val_adds_auc", "val_add_s_auc",
+                 "rot_coarse_med_deg")
+
+
+def write_learning_curve(metrics_path: str | Path, out_csv: str | Path, out_png: str | Path | None = None) -> int:
+    """The validation metrics of a run against its training time (issue #13's learning curve).
+
+    One row per validated epoch of ``metrics.jsonl``: ``train_min`` (wall minutes of training,
+    validation excluded, summed over resumes), ``train_cpu_min`` (CPU minutes of the training
+    process), ``epoch``, ``global_step``, ``val_adds_auc`` / ``val_add_s_auc`` (ALL ADD-S and
+    ADD(-S) AUC, %), ``rot_coarse_med_deg`` (median symmetry-aware coarse-rotation error,
+    degrees; empty without a rotation head). Written atomically; returns the row count.
+    """
+    import csv
+    import io
+
+    rows = [r for r in read_metrics(metrics_path)
+            if r.get("event") == "epoch" and r.get("val_add_s_auc") is not None and "train_min" in r]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CURVE_COLUMNS)
+    for r in rows:
+        w.writerow(["" if r.get(c) is None else (f"{r[c]:.3f}" if isinstance(r[c], float) else r[c])
+                    for c in CURVE_COLUMNS])
+    write_text(out_csv, buf.getvalue())
+    if out_png is not None and rows:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        x = [r["train_min"] for r in rows]
+        fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
+        ax.plot(x, [r["val_adds_auc"] for r in rows], "o-", label="val ADD-S AUC")
+        ax.plot(x, [r["val_add_s_auc"] for r in rows], "s-", label="val ADD(-S) AUC")
+        ax.set_xlabel("training time (min, validation excluded)")
+        ax.set_ylabel("AUC (%)")
+        ax.set_ylim(0, 100)
+        rot = [(xi, r["rot_coarse_med_deg"]) for xi, r in zip(x, rows) if r.get("rot_coarse_med_deg") is not None]
+        if rot:
+            ax2 = ax.twinx()
+            ax2.plot([a for a, _ in rot], [b for _, b in rot], "^--", color="k", label="R_coarse median error")
+            ax2.set_ylabel("R_coarse median error (deg)")
+            ax2.set_ylim(0, 180)
+            ax2.legend(fontsize=7, loc="upper center")
+        ax.legend(fontsize=7, loc="upper left")
+        fig.tight_layout()
+        with atomic_path(out_png) as tmp:
+            fig.savefig(tmp)
+        plt.close(fig)
+    return len(rows)

@@ -29,7 +29,7 @@ from sphpose_cli.data.loader import EpochSampler, PoseDataset, make_loader
 from sphpose_cli.engine import distributed as D
 from sphpose_cli.engine.checkpoint import (check_compatible, dataset_signature, load_checkpoint, rng_state,
                                            save_checkpoint, set_rng_state)
-from sphpose_cli.engine.logging import MetricsLog, plot_loss_curve
+from sphpose_cli.engine.logging import MetricsLog, TrainClock, plot_loss_curve, write_learning_curve
 from sphpose_cli.engine.runconfig import (RESUMABLE_KEYS, Factory, batch_size_of, default_factory, diff_configs,
                                           workers_of)
 from sphpose_cli.engine.schedule import lr_factor
@@ -179,6 +179,9 @@ class _Trainer:
         self.scaler = torch.amp.GradScaler("cuda", enabled=self.use_amp)
         self.epoch, self.epoch_step, self.global_step, self.best = 0, 0, 0, None
         self.sums, self.count = {}, 0  # running loss sums of the current epoch (for its means)
+        # time spent training (validation excluded), carried across resumes: the learning
+        # curve's x axis. Wall seconds of the loop and CPU seconds of this process.
+        self.clock = TrainClock()
         if ck is not None:
             model.load_state_dict(ck["model"])
             self.opt.load_state_dict(ck["optimizer"])
@@ -188,6 +191,7 @@ class _Trainer:
             self.epoch, self.epoch_step, self.global_step = ck["epoch"], ck["epoch_step"], ck["global_step"]
             self.best = ck.get("best_metric")
             self.sums, self.count = dict(ck.get("epoch_sums", {})), int(ck.get("epoch_count", 0))
+            self.clock = TrainClock(float(ck.get("train_seconds", 0.0)), float(ck.get("train_cpu_seconds", 0.0)))
             rngs = ck["rng"]
             set_rng_state(rngs[info.rank] if len(rngs) == info.world_size else rngs[0])
         else:
@@ -227,10 +231,14 @@ class _Trainer:
                 "config": self.fx.config_to_dict(self.cfg), "meta": self.meta.to_dict(),
                 "profile": self.cfg.profile, "dataset": dataset_signature(self.ds),
                 "best_metric": self.best, "world_size": self.info.world_size,
-                "epoch_sums": dict(self.sums), "epoch_count": self.count}
+                "epoch_sums": dict(self.sums), "epoch_count": self.count,
+                "train_seconds": self.clock.wall_s, "train_cpu_seconds": self.clock.cpu_s,
+                "object_phase_done": bool(getattr(self, "object_done", False))}
+
 
     def _save(self, epoch: int, epoch_step: int, global_step: int, rng_now: dict | None = None,
               best: bool = False) -> None:
+        self.clock.tick()
         rng = D.gather_objects(rng_now or rng_state(), self.info)
         if self.info.is_main:
             state = self._state(rng, epoch, epoch_step, global_step)
@@ -244,8 +252,11 @@ class _Trainer:
         ck = self._setup()
         self._build(ck)  # every input is checked by now: the run folder may be created
         status = "finished"
+        self.object_done = bool((ck or {}).get("object_phase_done", False))
         with removed_on_error(self.out, keep=(self.ckpt_dir / "latest.pt").is_file, enabled=self.info.is_main):
             self._write_config()
+            if not self._object_phase():
+                return TrainResult("interrupted", 0, 0, self.out, world_size=self.info.world_size, is_main=self.info.is_main)
             self.progress.start(self.total, "train", done=self.global_step)
             with StopFlag() as flag:
                 while self.epoch < self.epochs and self.global_step < self.total:
@@ -255,6 +266,20 @@ class _Trainer:
                     status = "finished"
         return TrainResult(status, self.global_step, self.epoch, self.out, self.best,
                            world_size=self.info.world_size, is_main=self.info.is_main)
+
+    def _object_phase(self) -> bool:
+        """The object phase (``engine/object_phase.py``) when the run starts and the network has
+        zoom-in branches, then a checkpoint marking it done; False when interrupted (nothing saved)."""
+        from sphpose_cli.engine.object_phase import object_phase
+
+        if not (self.cfg.train.object_steps and getattr(self.model, "has_object_phase", False)) \
+                or self.object_done or self.global_step > 0:
+            return True
+        if not object_phase(self.model, self.ds, self.meta, self.cfg, self.train_set, self.progress, self.log):
+            return False
+        self.object_done = True
+        self._save(0, 0, 0)
+        return True
 
     def _should_stop(self, flag: StopFlag) -> bool:
         stop = flag.set or (self.opts.stop_after_steps is not None
@@ -343,23 +368,28 @@ class _Trainer:
         means = {n: v / max(self.count, 1) for n, v in self.sums.items()}
         val_every = int(getattr(self.cfg.train, "val_every", 1) or 0)
         last = e + 1 == self.epochs or self.global_step >= self.total
+        self.clock.tick()
+        clock = {"train_min": self.clock.wall_s / 60, "train_cpu_min": self.clock.cpu_s / 60}
         metrics = {}
         if self.opts.validate and self.val_frames and val_every > 0 and ((e + 1) % val_every == 0 or last):
             if self.info.is_main:
                 metrics = validate(self.model, self.ds, self.val_frames, self.meta, self.cfg, self.device,
                                    self.out / "val" / f"epoch_{e + 1:03d}")
             metrics = D.broadcast_object(metrics, self.info)
+        self.clock.mark()  # validation is not training time
         score = metrics.get("val_add_s_auc")  # best by ALL ADD(-S) AUC
         is_best = score is not None and (self.best is None or score > self.best)
         if is_best:
             self.best = score
         self.epoch, self.epoch_step = e + 1, 0
-        ev = {"event": "epoch", "epoch": e + 1, "global_step": self.global_step, **means, **metrics,
+        ev = {"event": "epoch", "epoch": e + 1, "global_step": self.global_step, **means, **clock, **metrics,
               "best": is_best, "world_size": self.info.world_size}
         self.log.write(ev)
         self._save(e + 1, 0, self.global_step, best=is_best or (self.best is None and last))
         if self.info.is_main:
             plot_loss_curve(self.log.path, self.out / "loss_curve.png")
+            if metrics:
+                write_learning_curve(self.log.path, self.out / "learning_curve.csv", self.out / "learning_curve.png")
         val = ""
         if ev.get("val_add_s_auc") is not None:
             val = f"  val ADD-S AUC {ev['val_adds_auc']:.1f}  ADD(-S) AUC {ev['val_add_s_auc']:.1f}"

@@ -40,9 +40,7 @@ from sphpose_cli.config import Config
 from sphpose_cli.errors import SphposeError
 from sphpose_cli.geometry.torch_rotations import R_to_rot6d, ray_rotation
 from sphpose_cli.model.crops import crop_maps, mask_boxes, uv_to_crop
-from sphpose_cli.model.graph import (GraphDecoder, PointHead, build_graph_input, chamfer_distance,
-                                     keypoint_offset_targets, kp_offset_l1_loss, params_to_pose, points_in_mask,
-                                     pose_point_loss, stack_graph_field, vertex_inputs)
+from sphpose_cli.model.graph import GraphDecoder, PointHead, build_graph_input, stack_graph_field, vertex_inputs
 from sphpose_cli.model.heads import BaselineHead, GlobalContext, baseline_pose, reference_depth
 from sphpose_cli.model.hypotheses import hypothesis_rotations
 from sphpose_cli.model.masks import predicted_masks
@@ -50,7 +48,9 @@ from sphpose_cli.model.meta import DatasetMeta
 from sphpose_cli.model.poses import final_pose
 from sphpose_cli.model.segmentation import SegmentationNet
 from sphpose_cli.model.sphere import build_rotation_head
-from sphpose_cli.model.symmetry import SymmetryGroup, group_members, symmetric_targets
+from sphpose_cli.model.symmetry import SymmetryGroup, group_members
+from sphpose_cli.model.object_losses import object_losses
+from sphpose_cli.model.zoom import ZoomCNN, zoom_inputs
 
 STAGES = ("segmentation", "spherical", "sampling_matching", "gcn", "voting_fitting")
 
@@ -81,19 +81,21 @@ class PoseNet(nn.Module):
         super().__init__()
         self.cfg, self.meta = cfg, meta
         m, g = cfg.model, cfg.graph
-        self.seg = SegmentationNet(cfg.seg, meta.num_classes)
-        c_crop = cfg.seg.feat_channels + 1
+        self.seg = SegmentationNet(cfg.seg, meta.num_classes, features=m.crop_input == "features")
+        self.zoom = ZoomCNN(m.zoom_widths) if m.crop_input == "image" else None
+        taps = self.zoom.channels if self.zoom is not None else self.seg.tap_channels
+        c_crop = (taps[0] if self.zoom is not None else cfg.seg.feat_channels) + 1
         self.rot_head = build_rotation_head(cfg.sphere, c_crop) if m.use_sphere else None
         self.use_graph_stage = m.refine and not (m.regression == "cnn" and m.target == "parameter")
-        need_base = (not m.use_sphere) or (not m.refine) or (m.regression == "cnn" and m.target == "parameter")
+        need_base = (not m.use_sphere) or (not m.refine) or (m.regression == "cnn" and m.target == "parameter") \
+            or (m.kp_anchor and self.use_graph_stage)
         self.baseline = BaselineHead(c_crop, max(32, cfg.seg.feat_channels)) if need_base else None
         c_sph = (self.rot_head.out_channels if self.rot_head is not None else 0) + (6 if m.coarse_feature else 0)
         self.context = None
         if self.use_graph_stage and m.global_feature > 0:
-            self.context = GlobalContext(sum(self.seg.tap_channels) + 3, 2 * m.global_feature, m.global_feature)
+            self.context = GlobalContext(sum(taps) + 3, 2 * m.global_feature, m.global_feature)
             c_sph += m.global_feature
         self.c_sph = c_sph
-        taps = self.seg.tap_channels
         self.decoder = self.point_head = None
         if self.use_graph_stage and m.regression == "graph":
             self.decoder = GraphDecoder(g, taps, c_sph, param_head=m.target == "parameter")
@@ -118,9 +120,19 @@ class PoseNet(nn.Module):
             if cfg.loss.sym_target == "orbit":
                 self.sym_members = [group_members(gr, cfg.loss.sym_steps) for gr in self.sym_groups]
 
+    @property
+    def has_object_phase(self) -> bool:
+        """Whether ``train.object_steps`` has branches to train (``engine/object_phase.py``):
+        the object CNN over zoom-in crops."""
+        return self.zoom is not None
+
     # ------------------------------------------------------------------ shared object stage
-    def _objects(self, seg_out: dict, objs: list[dict], K: torch.Tensor, depth_np, rng, timer=None) -> dict:
-        """Run steps 1–4 for N objects ``objs`` (dicts: b, cls, mask (H, W) bool numpy).
+    def _objects(self, seg_out: dict, objs: list[dict], K: torch.Tensor, depth_np, rng, timer=None,
+                 rgb: torch.Tensor | None = None, n_graph: int | None = None) -> dict:
+        """Run steps 1–4 for N objects ``objs`` (dicts: b, cls, mask (H, W) bool numpy); ``rgb``
+        (B, 3, H, W) the images (needed with ``model.crop_input=image``); ``n_graph``: the graph
+        stage (step 3–4) runs on the first this many objects only (None: all; training with
+        ``model.max_graph_instances``), so ``graphs`` and ``heads`` have that many.
 
         Returns a dict with per-object tensors ``boxes`` (N, 3), ``R_ray`` (N, 3, 3),
         ``R_coarse`` (N, 3, 3), optional ``rot_out``, ``base_R``/``base_t``, and with the graph
@@ -130,44 +142,55 @@ class PoseNet(nn.Module):
         tick = timer or (lambda name: None)
         m = self.cfg.model
         feat = seg_out["feat"]
-        H, W = seg_out["logits"].shape[-2:]  # the image's size (feat may be at 1/seg.head_stride)
-        dev = feat.device
+        logits = seg_out["logits"]
+        H, W = logits.shape[-2:]  # the image's size (feat may be at 1/seg.head_stride)
+        dev = logits.device
         b_idx = torch.tensor([o["b"] for o in objs], device=dev)
         cls = torch.tensor([o["cls"] for o in objs], device=dev)
         masks_np = [o["mask"] for o in objs]
-        boxes = torch.tensor(mask_boxes(masks_np, m.crop_margin), dtype=feat.dtype, device=dev)
-        Kn = K[b_idx].to(feat.dtype)
-        mask_t = torch.from_numpy(np.stack(masks_np)).to(dev, feat.dtype)[:, None]
-        crop = torch.cat([crop_maps(feat, b_idx, boxes, m.crop_size, (H, W)),
-                          crop_maps(mask_t, torch.arange(len(objs), device=dev), boxes, m.crop_size)], 1)
-        R_ray = ray_rotation(boxes[:, :2], Kn)
-        out = {"boxes": boxes, "R_ray": R_ray, "cls": cls, "b": b_idx, "K": Kn}
+        boxes = torch.tensor(mask_boxes(masks_np, m.crop_margin), dtype=logits.dtype, device=dev)
+        Kn = K[b_idx].to(logits.dtype)
+        mask_t = torch.from_numpy(np.stack(masks_np)).to(dev, logits.dtype)[:, None]
+        own = torch.arange(len(objs), device=dev)
         diam = self.diam[cls - 1]
-        if self.rot_head is not None:
-            rot = self.rot_head(crop)
-            out["rot_out"] = rot
-            out["R_coarse"] = R_ray @ rot["R"].to(feat.dtype)
-        if self.baseline is not None:
-            use_d = depth_np is not None and m.use_depth
+        use_d = depth_np is not None and m.use_depth
+        z_ref = None
+        if self.baseline is not None or self.zoom is not None:
             z_ref = torch.tensor([reference_depth(o["mask"], depth_np[o["b"]] if use_d else None, float(d),
                                                   float(bx[2]), float(k[0, 0]), m.crop_margin)
-                                  for o, d, bx, k in zip(objs, diam.tolist(), boxes, Kn)], device=dev, dtype=feat.dtype)
-            out["base_R"], out["base_t"] = baseline_pose(self.baseline(crop), boxes, z_ref, Kn)
-            if self.rot_head is None:
-                out["R_coarse"] = out["base_R"]
+                                  for o, d, bx, k in zip(objs, diam.tolist(), boxes, Kn)], device=dev, dtype=logits.dtype)
+        if self.zoom is not None:
+            depth_t = torch.from_numpy(depth_np)[:, None].to(dev, logits.dtype) if use_d else None
+            taps, crop = self.zoom_stage(zoom_inputs(rgb, depth_t, mask_t, b_idx, boxes, m.zoom_size, z_ref, diam))
+            tap_idx, tap_boxes = own, boxes
+        else:
+            crop = torch.cat([crop_maps(feat, b_idx, boxes, m.crop_size, (H, W)),
+                              crop_maps(mask_t, own, boxes, m.crop_size)], 1)
+            taps, tap_idx, tap_boxes = seg_out["taps"], b_idx, None
+        out = self.coarse_stage(crop, boxes, Kn, cls, z_ref)
+        out.update(b=b_idx, taps=taps, tap_idx=tap_idx, tap_boxes=tap_boxes)
         tick("spherical")
         if not self.use_graph_stage:
             return out
-        use_d = depth_np is not None and m.use_depth
+        n = len(objs) if n_graph is None else min(int(n_graph), len(objs))
+        g_out = _first(out, n, per_object_taps=self.zoom is not None)
         graphs = [build_graph_input(o["mask"], K[o["b"]].detach().cpu().double().numpy(),
                                     depth_np[o["b"]] if use_d else None, self.meta.mean_depth_m,
-                                    self.cfg.graph, rng, m.sampler) for o in objs]
-        taps = seg_out["taps"]
-        sph = self._vertex_extras(out, graphs, taps, (H, W), diam) if self.c_sph else None
+                                    self.cfg.graph, rng, m.sampler) for o in objs[:n]]
+        diam = diam[:n]
+        sph = self._vertex_extras(g_out, graphs, (H, W), diam) if self.c_sph else None
         tick("sampling_matching")
         head = self.decoder if self.decoder is not None else self.point_head
-        heads = head(taps, b_idx, (H, W), graphs, sph, xyz_scale=diam)
-        if m.kp_relative:
+        heads = head(g_out["taps"], g_out["tap_idx"], (H, W), graphs, sph, xyz_scale=diam, boxes=g_out["tap_boxes"])
+        if m.kp_anchor:
+            # Keypoints anchored on the coarse pose: each vertex's offsets are the head's residual
+            # plus the offsets from the vertex to R_coarse · kp_model + t_coarse (both detached:
+            # the graph corrects the coarse pose, it does not train it).
+            kp_c = self.kp_model[g_out["cls"] - 1] @ g_out["R_coarse"].detach().transpose(1, 2) \
+                + g_out["base_t"].detach()[:, None]
+            anchor = (kp_c[:, None] - heads["vertices"].detach()[:, :, None]) / diam[:, None, None, None]
+            heads["kp_offsets"] = heads["kp_offsets"] + anchor
+        elif m.kp_relative:
             # The head predicts (keypoint − centre) / diameter per vertex; the vertex's own
             # position is subtracted analytically, so a vote is centre + prediction · diameter
             # and the network never has to learn the identity map from its xyz input.
@@ -177,7 +200,37 @@ class PoseNet(nn.Module):
         tick("gcn")
         return out
 
-    def _vertex_extras(self, out: dict, graphs: list, taps: list, image_hw: tuple[int, int],
+    def zoom_stage(self, x: torch.Tensor) -> tuple[list[torch.Tensor], torch.Tensor]:
+        """Object CNN over zoom-in crops ``x`` (N, 6, Z, Z) (``model/zoom.py``) → (its maps, the
+        rotation head's input: the stride-4 map ⊕ the crop's mask averaged to that size)."""
+        taps = self.zoom(x)
+        mask = F.adaptive_avg_pool2d(x[:, 3:4], taps[0].shape[-2:])
+        return taps, torch.cat([taps[0], mask], 1)
+
+    def coarse_stage(self, crop: torch.Tensor, boxes: torch.Tensor, K: torch.Tensor, cls: torch.Tensor,
+                     z_ref: torch.Tensor | None) -> dict:
+        """Step 2 for N crops: the rotation head and the baseline head.
+
+        Args:
+            crop: (N, C, S, S) the heads' input; boxes: (N, 3) pixels; K: (N, 3, 3); cls: (N,)
+                class indices (1-based); z_ref: (N,) metres (needed with the baseline head).
+        Returns:
+            dict ``boxes``, ``R_ray``, ``cls``, ``K``, ``R_coarse`` (N, 3, 3) and ``rot_out`` /
+            ``base_R``, ``base_t`` (N, 3) metres as the network has them.
+        """
+        R_ray = ray_rotation(boxes[:, :2], K)
+        out = {"boxes": boxes, "R_ray": R_ray, "cls": cls, "K": K}
+        if self.rot_head is not None:
+            rot = self.rot_head(crop)
+            out["rot_out"] = rot
+            out["R_coarse"] = R_ray @ rot["R"].to(crop.dtype)
+        if self.baseline is not None:
+            out["base_R"], out["base_t"] = baseline_pose(self.baseline(crop), boxes, z_ref, K)
+            if self.rot_head is None:
+                out["R_coarse"] = out["base_R"]
+        return out
+
+    def _vertex_extras(self, out: dict, graphs: list, image_hw: tuple[int, int],
                        diam: torch.Tensor) -> torch.Tensor:
         """Per-vertex inputs beyond the CNN taps, (N, V0, c_sph): spherical features at the assigned
         samples ⊕ the coarse rotation (6D, detached) ⊕ the global object descriptor."""
@@ -190,7 +243,7 @@ class PoseNet(nn.Module):
         if m.coarse_feature:
             parts.append(R_to_rot6d(out["R_coarse"].detach())[:, None].expand(-1, uv.shape[1], -1))
         if self.context is not None:
-            g_in = vertex_inputs(taps, b_idx, image_hw, graphs, None, diam)[0]
+            g_in = vertex_inputs(out["taps"], out["tap_idx"], image_hw, graphs, None, diam, out["tap_boxes"])[0]
             valid = stack_graph_field(graphs, "in_mask", dev)
             parts.append(self.context(g_in, valid)[:, None].expand(-1, uv.shape[1], -1))
         return torch.cat(parts, dim=-1)
@@ -204,8 +257,11 @@ class PoseNet(nn.Module):
         """
         cfg, m, w = self.cfg, self.cfg.model, self.cfg.loss
         rgb = batch["rgb"]
-        seg_out = self.seg(rgb)
-        loss_seg = F.cross_entropy(seg_out["logits"], batch["label"].to(rgb.device))
+        n_seg = cfg.train.seg_frames if self.zoom is not None and cfg.train.seg_frames else rgb.shape[0]
+        # with zoom-in crops the object stage needs no segmentation output: the CNN runs on the
+        # first train.seg_frames frames only (their class maps are the segmentation loss)
+        seg_out = self.seg(rgb[:n_seg])
+        loss_seg = F.cross_entropy(seg_out["logits"], batch["label"][:n_seg].to(rgb.device))
         zero = seg_out["logits"].sum() * 0.0
         objs = [dict(b=b, cls=int(inst["cls"]), obj_id=int(inst["obj_id"]), mask=_np_mask(inst["mask"]),
                      R=inst["R_m2c"], t=inst["t_m2c"])
@@ -222,52 +278,16 @@ class PoseNet(nn.Module):
         if objs:
             depth = batch.get("depth")
             depth_np = None if depth is None else depth[:, 0].detach().cpu().numpy()
-            out = self._objects(seg_out, objs, batch["K"].to(rgb.device), depth_np, rng)
+            out = self._objects(seg_out, objs, batch["K"].to(rgb.device), depth_np, rng, rgb=rgb,
+                                n_graph=m.max_graph_instances or None)
             losses.update(self._object_losses(out, objs, batch["K"], rng))
         total = w.w_seg * losses["loss_seg"] + w.w_sph * losses["loss_sph"] + w.w_cd * losses["loss_cd"] \
             + w.w_kp * losses["loss_kp"] + (w.w_param * losses["loss_param"] if has_param else 0.0)
         return {"loss": total, **losses}
 
     def _object_losses(self, out: dict, objs: list[dict], K: torch.Tensor, rng) -> dict:
-        """Per-object losses. ``loss.sym_target`` ``canonical``/``orbit``: the rotation CE and the
-        keypoint targets use the canonical member ``(R_c, t_c)`` of the GT pose's symmetry orbit
-        (``model/symmetry.py``), ``orbit`` the CE over all of its cells; the Chamfer and
-        parameter losses keep the GT pose (both are symmetric in the object's surface / ADD-S)."""
-        m, w = self.cfg.model, self.cfg.loss
-        dev, dt = out["boxes"].device, out["boxes"].dtype
-        R_gt = torch.stack([torch.as_tensor(o["R"]) for o in objs]).to(dev, dt)
-        t_gt = torch.stack([torch.as_tensor(o["t"]) for o in objs]).to(dev, dt)
-        ci = out["cls"] - 1
-        diam, sym, pts = self.diam[ci], self.sym[ci], self.loss_pts[ci]
-        R_tg, t_tg, orbit = R_gt, t_gt, None
-        if self.sym_groups is not None:
-            R_tg, t_tg, orbit = symmetric_targets(out["R_ray"], R_gt, t_gt, ci, self.sym_groups, self.sym_members)
-        res = {}
-        if self.rot_head is not None:
-            R_allo = out["R_ray"].transpose(1, 2) @ R_tg
-            if orbit is None and w.sph_soft_sigma_deg <= 0:
-                res["loss_sph"] = self.rot_head.loss(out["rot_out"], R_allo)
-            else:
-                res["loss_sph"] = self.rot_head.loss(out["rot_out"], R_allo, orbit, w.sph_soft_sigma_deg)
-        params = []
-        if self.baseline is not None:
-            params.append(pose_point_loss(out["base_R"], out["base_t"], R_gt, t_gt, pts, sym, diam))
-        if "heads" in out:
-            h = out["heads"]
-            verts = h["vertices"]                                                             # (N, V, 3)
-            tgt = np.stack([self.meta.visible_points(o["obj_id"], _np(R_gt[i]), _np(t_gt[i]), _np(out["K"][i]),
-                                                     m.chamfer_points, rng) for i, o in enumerate(objs)])
-            res["loss_cd"] = (chamfer_distance(verts, torch.as_tensor(tgt, device=dev, dtype=dt)) / diam).mean()
-            kp_cam = self.kp_model[ci] @ R_tg.transpose(1, 2) + t_tg[:, None]                # (N, K+1, 3)
-            kt = keypoint_offset_targets(verts, kp_cam) / diam[:, None, None, None]
-            lab = np.stack([points_in_mask(uv, o["mask"]) for uv, o in zip(_np(h["uv"]), objs)])
-            res["loss_kp"] = kp_offset_l1_loss(h["kp_offsets"], kt.clamp(-m.kp_clamp, m.kp_clamp),
-                                               torch.as_tensor(lab, device=dev))
-            if h["params"] is not None:
-                params.append(pose_point_loss(*params_to_pose(h["params"], h["centre"]), R_gt, t_gt, pts, sym, diam))
-        if params:
-            res["loss_param"] = torch.stack(params).mean()
-        return res
+        """Per-object losses of the object stage's ``out`` (``model/object_losses.py``)."""
+        return object_losses(self, out, objs, rng)
 
     # ------------------------------------------------------------------ inference
     @torch.no_grad()
@@ -318,7 +338,7 @@ class PoseNet(nn.Module):
             times[name] += now - last[0]
             last[0] = now
 
-        out = self._objects(seg_out, objs, K, depth_np, np.random.default_rng(cfg.graph.eval_seed), tick)
+        out = self._objects(seg_out, objs, K, depth_np, np.random.default_rng(cfg.graph.eval_seed), tick, rgb=rgb)
         if m.hypotheses > 1 and use_d and hasattr(self.rot_head, "top_cells"):
             out["R_hyp"] = hypothesis_rotations(self.rot_head, out, cfg)  # verified in final_pose
         K_np = K.detach().cpu().double().numpy()
@@ -339,6 +359,22 @@ class PoseNet(nn.Module):
 
 def _np(x: torch.Tensor) -> np.ndarray:
     return x.detach().cpu().double().numpy()
+
+
+def _first(out: dict, n: int, per_object_taps: bool) -> dict:
+    """The object stage's per-object entries (tensors, the rotation head's dict) cut to the first
+    ``n`` objects; the taps too when they are per-object crops (else they cover whole images)."""
+    res = {}
+    for k, v in out.items():
+        if k == "rot_out":
+            res[k] = {a: (b[:n] if torch.is_tensor(b) else b) for a, b in v.items()}
+        elif k == "taps":
+            res[k] = [t[:n] for t in v] if per_object_taps else v
+        elif torch.is_tensor(v):
+            res[k] = v[:n]
+        else:
+            res[k] = v
+    return res
 
 
 def _np_mask(mask) -> np.ndarray:

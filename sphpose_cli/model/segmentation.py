@@ -124,6 +124,9 @@ class SegmentationNet(nn.Module):
         cfg: widths (encoder), ``psp_channels``, ``up_channels`` (3 stages), ``feat_channels``
             (the ``final`` feature head), ``taps`` (strides of the maps returned in ``taps``).
         num_classes: N + 1 (background is class 0).
+        features: build the ``final`` feature head and the taps (off when the object stage reads
+            zoom-in crops of the image, ``model.crop_input=image``: ``feat`` is then None and
+            ``taps`` empty, and the network only segments).
 
     forward(rgb (B, 3, H, W) float in [0, 1]) → dict:
         ``logits`` (B, N+1, H, W); ``feat`` (B, feat_channels, H/h, W/h) with h = ``head_stride``,
@@ -133,7 +136,7 @@ class SegmentationNet(nn.Module):
         normalised by the image size (H, W), never by the map's own size.
     """
 
-    def __init__(self, cfg: SegConfig, num_classes: int):
+    def __init__(self, cfg: SegConfig, num_classes: int, features: bool = True):
         super().__init__()
         if cfg.backbone != "resnet18":
             raise SphposeError(f"seg.backbone must be 'resnet18', got {cfg.backbone!r}")
@@ -148,13 +151,14 @@ class SegmentationNet(nn.Module):
         self.up3 = UpStage(u2, u3) if cfg.head_stride == 1 else None
         c_head = u3 if self.up3 is not None else u2
         self.drop = nn.Dropout2d(cfg.dropout)
-        self.final = nn.Sequential(nn.Conv2d(c_head, cfg.feat_channels, 1), nn.ReLU(inplace=True))
+        self.final = nn.Sequential(nn.Conv2d(c_head, cfg.feat_channels, 1), nn.ReLU(inplace=True)) \
+            if features else None
         self.final_seg = nn.Conv2d(c_head, num_classes, 1)
         by_stride = {8: cfg.psp_channels, 4: u1, 2: u2, 1: cfg.feat_channels}
         for s in cfg.taps:
             if s not in by_stride:
                 raise SphposeError(f"seg.taps entries must be among 8, 4, 2, 1, got {s}")
-        self.tap_channels = [by_stride[s] for s in cfg.taps]
+        self.tap_channels = [by_stride[s] for s in cfg.taps] if features else []
         self.register_buffer("mean", torch.tensor(_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(_STD).view(1, 3, 1, 1), persistent=False)
 
@@ -168,12 +172,12 @@ class SegmentationNet(nn.Module):
         p4 = self.drop(self.up1(p8, enc["layer1"].shape[-2:], enc["layer1"] if skip else None))
         p2 = self.drop(self.up2(p4, enc["stem"].shape[-2:], enc["stem"] if skip else None))
         p1 = self.up3(p2, (H, W)) if self.up3 is not None else p2
-        feat = self.final(p1)
+        feat = self.final(p1) if self.final is not None else None
         logits = self.final_seg(p1)
         if logits.shape[-2:] != (H, W):
             logits = F.interpolate(logits, size=(H, W), mode="bilinear", align_corners=False)
         maps = {8: p8, 4: p4, 2: p2, 1: feat}
-        return {"logits": logits, "feat": feat, "taps": [maps[s] for s in self.cfg.taps],
+        return {"logits": logits, "feat": feat, "taps": [maps[s] for s in self.cfg.taps] if feat is not None else [],
                 "tap_channels": list(self.tap_channels)}
 
 

@@ -59,4 +59,5 @@ def test_ddp_gloo_two_processes(toy_data, tmp_path):
     assert ck["world_size"] == 2 and len(ck["rng"]) == 2 and ck["global_step"] == 4
     assert not any(p.name.startswith(".") for p in (out / "checkpoints").iterdir())  # no stray temp files
     assert sorted(p.name for p in out.iterdir() if p.is_file()) == [
-        "config.json", "loss_curve.png", "metrics.jsonl", "rank0.json", "rank1.json", "run.json"]
+        "config.json", "learning_curve.csv", "learning_curve.png", "loss_curve.png", "metrics.jsonl", "rank0.json",
+        "rank1.json", "run.json"]

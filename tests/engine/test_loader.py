@@ -22,7 +22,8 @@ W, H = BOXES.size
 @pytest.fixture
 def setup(toy_data):
     ds = BopDataset(toy_data)
-    cfg = load_config("mini", None, ["data.color_jitter=0.3", "data.depth_noise_m=0.01"])
+    # no roll (data.inplane_rot_deg, tested in tests/data/test_inplane.py): pixels stay where they were
+    cfg = load_config("mini", None, ["data.color_jitter=0.3", "data.depth_noise_m=0.01", "data.inplane_rot_deg=0"])
     return ds, ToyMeta.from_dataset(ds), cfg
 
 

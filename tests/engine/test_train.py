@@ -100,6 +100,9 @@ def test_resume_is_bit_for_bit(toy_data, tmp_path, factory, kill_at):
     lb = [r for r in read_metrics(tmp_path / "killed" / "metrics.jsonl") if r["event"] == "step"]
     assert [r["global_step"] for r in lb] == list(range(1, 10))
     assert [r["loss"] for r in la] == [r["loss"] for r in lb]
+    # training time is carried across the kill: it only grows
+    ta = [r["train_min"] for r in read_metrics(tmp_path / "killed" / "metrics.jsonl") if r["event"] == "epoch"]
+    assert len(ta) == 3 and ta == sorted(ta) and b["train_seconds"] >= ck["train_seconds"] > 0
 
 
 def test_max_steps_cuts_the_last_epoch_and_spans_the_schedule(toy_data, tmp_path, factory):
@@ -174,6 +177,16 @@ def test_best_checkpoint_follows_validation(toy_data, tmp_path, factory, monkeyp
     assert best["epoch"] == 3 and best["best_metric"] == 45.0
     ep = [r for r in read_metrics(tmp_path / "r" / "metrics.jsonl") if r["event"] == "epoch"]
     assert [r["best"] for r in ep] == [True, False, True] and ep[1]["val_adds_auc"] == 40.0
+    # the learning curve: one row per validated epoch, training time increasing
+    import csv
+
+    with (tmp_path / "r" / "learning_curve.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["epoch"]) for r in rows] == [1, 2, 3]
+    assert [float(r["val_add_s_auc"]) for r in rows] == [30.0, 20.0, 45.0]
+    mins = [float(r["train_min"]) for r in rows]
+    assert 0 < mins[0] < mins[1] < mins[2] and all(float(r["train_cpu_min"]) > 0 for r in rows)
+    assert (tmp_path / "r" / "learning_curve.png").stat().st_size > 1000
 
 
 def test_resume_is_bit_for_bit_on_the_real_network(toy_data, tmp_path):
@@ -189,3 +202,37 @@ def test_resume_is_bit_for_bit_on_the_real_network(toy_data, tmp_path):
     assert run_train(_opts(toy_data, tmp_path / "killed", **kw), ProgressLog(killer)).status == "interrupted"
     run_train(_opts(toy_data, tmp_path / "killed", resume=True, **kw))
     assert _same(_weights(tmp_path / "straight"), _weights(tmp_path / "killed"))
+
+
+ZOOM = ["train.batch_size=4", "train.log_every=1", "model.crop_input=image", "model.zoom_size=16",
+        "model.zoom_widths=4,4,8", "data.inplane_rot_deg=180", "train.object_steps=4", "model.max_train_instances=3",
+        "train.object_seg_frames=2"]
+
+
+def test_object_phase_runs_first_and_resumes_bit_for_bit(toy_data, tmp_path):
+    """``train.object_steps``: the phase logs its steps, its end is checkpointed, and a run killed
+    during it (nothing saved) or after it equals a straight run once resumed."""
+    kw = dict(epochs=1, overrides=ZOOM)
+    log = ProgressLog()
+    run_train(_opts(toy_data, tmp_path / "straight", **kw), log)
+    stages = [c[2] for c in log.of("start")]
+    assert stages[:2] == ["crops", "objects"] and "train" in stages
+    recs = read_metrics(tmp_path / "straight" / "metrics.jsonl")
+    assert [r["object_step"] for r in recs if r["event"] == "object_step"] == [1, 2, 3, 4]
+    assert load_checkpoint(tmp_path / "straight" / "checkpoints" / "latest.pt")["object_phase_done"]
+    n_crops = log.done_per_stage()["crops"]
+    for kill_at, name in ((n_crops + 2, "in_phase"), (n_crops + 4 + 1, "after_phase")):
+        def killer(steps, k=kill_at):
+            if steps == k:
+                raise KeyboardInterrupt
+
+        res = run_train(_opts(toy_data, tmp_path / name, **kw), ProgressLog(killer))
+        assert res.status == "interrupted"
+        run_train(_opts(toy_data, tmp_path / name, resume=True, **kw))
+        assert _same(_weights(tmp_path / "straight"), _weights(tmp_path / name)), name
+
+
+def test_object_phase_needs_zoom_crops(toy_data, tmp_path):
+    with pytest.raises(SphposeError, match="train.object_steps needs model.crop_input=image"):
+        run_train(_opts(toy_data, tmp_path / "r", overrides=["train.object_steps=3", "model.crop_input=features"]))
+    assert not (tmp_path / "r").exists()

@@ -18,7 +18,12 @@ TINY = ["seg.widths=8,8,16,16", "seg.psp_channels=16", "seg.psp_bins=1,2", "seg.
         "graph.vote_cap=50", "graph.vote_seeds=8", "graph.vote_max_iter=20", "sphere.grid=10",
         "sphere.lmax=2", "sphere.proj_bandwidth=4", "sphere.proj_channels=4", "sphere.s2_channels=4",
         "sphere.so3_channels=4,4,4,1", "sphere.mlp_hidden=16", "model.crop_size=8",
-        "model.chamfer_points=30", "model.loss_points=20", "graph.num_keypoints=4"]
+        "model.chamfer_points=30", "model.loss_points=20", "graph.num_keypoints=4",
+        # the paper's pipeline (the mini profile's training recipe, issue #13, is tested where named:
+        # tests/model/test_zoom_anchor.py, the zoom variants of test_network.py)
+        "model.crop_input=features", "model.kp_anchor=false", "data.inplane_rot_deg=0", "sphere.norm=false",
+        "loss.sym_target=none", "model.max_graph_instances=0", "model.max_train_instances=16",
+        "train.object_steps=0", "loss.w_sph=0.2", "train.batch_size=8"]
 
 
 def tiny_config(*extra: str):

@@ -54,7 +54,7 @@ def test_precedence_profile_then_file_then_set(tmp_path):
     assert prof.train.lr == 4e-3 and from_file.train.lr == 0.01 and both.train.lr == 0.02
     assert from_file.train.warmup_steps == both.train.warmup_steps == 5
     # what neither the file nor --set names keeps the profile's value, not the paper's
-    assert both.train.epochs == prof.train.epochs == 14 != Config().train.epochs
+    assert both.train.epochs == prof.train.epochs == 7 != Config().train.epochs
 
 
 @pytest.mark.parametrize("bad, needle", [
@@ -124,9 +124,9 @@ def test_old_keys_of_run_folders_still_load():
     old["model"].update(rotation_head="mlp", matching="closest")
     old["sphere"].update(head="mlp", in_channels=128, point_size=16)
     old["graph"].update(matching="closest", use_icp=False, param_head=False)
-    old["data"]["batch_size"] = 8
+    old["data"]["batch_size"] = 16
     c = config_from_dict(old)
-    assert (c.sphere.head, c.graph.matching, c.model.icp, c.train.batch_size) == ("mlp", "closest", False, 8)
+    assert (c.sphere.head, c.graph.matching, c.model.icp, c.train.batch_size) == ("mlp", "closest", False, 16)
     # an old file that names only the mirror (a hand-written one) sets the field
     c = config_from_dict({"profile": "mini", "model": {"matching": "closest", "icp": True},
                           "graph": {"use_icp": True}, "data": {"batch_size": 3}})

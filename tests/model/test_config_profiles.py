@@ -13,20 +13,43 @@ import pytest
 
 from sphpose_cli.config import (LEGACY_KEYS, PROFILES, MnistConfig, config_from_dict, config_hash, config_to_dict,
                                 load_config, profile_config)
+from sphpose_cli.config.load import SINCE_KEYS
 
 #: config_to_dict(load_config(p)) and the MNIST experiment's configs at commit 0db6388
 GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").read_text())
 #: config_hash of each profile today: ablation caches and run keys depend on it. The values before
 #: the refactor (GOLDEN["config_hash"]) differ because LEGACY_KEYS are no longer in the tree and
-#: NEW_FIELDS are (before NEW_FIELDS: mini 67d437c747dd, small fc820932a9b7, paper 32ae991e27c6).
-HASHES = {"mini": "b6bb765e4d25", "small": "fa59334e5506", "paper": "d8eb618b2ecc"}
+#: NEW_FIELDS are (before NEW_FIELDS: mini 67d437c747dd, small fc820932a9b7, paper 32ae991e27c6),
+#: and the CPU profiles carry issue #13's recipe (PROFILE_CHANGES).
+HASHES = {"mini": "9a29529c11a1", "small": "ff7373bab024", "paper": "841f9b5779c3"}
+#: config_hash of the golden (old) resolved configs read today: the fields added since take their
+#: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc)
+OLD_HASHES = {"mini": "b3191d20d8c4", "small": "d23743136127", "paper": "841f9b5779c3"}
 
 
+#: the CPU profiles' training recipe (issue #13): zoom-in crops of the image through an object CNN,
+#: keypoints anchored on the coarse pose, rolls about the optical axis, SO3Norm in the spherical
+#: head, canonical symmetric targets, and an object phase on cached crops before the epochs
+_RECIPE = {"data.inplane_rot_deg": 180.0, "sphere.norm": True, "model.crop_input": "image", "model.kp_anchor": True,
+           "loss.sym_target": "canonical", "loss.w_sph": 1.0, "model.max_train_instances": 64,
+           "model.max_graph_instances": 8, "train.batch_size": 16}
+MINI_RECIPE = {**_RECIPE, "train.object_steps": 640, "train.object_seg_frames": 8, "train.epochs": 7,
+               "train.val_every": 7}
+SMALL_RECIPE = {**_RECIPE, "train.object_steps": 4000}
 #: fields added since the golden, with their default in every profile (issue #13: hypotheses
 #: verified by depth, inference-time, 1 = the paper's pipeline; symmetry-aware / soft rotation
 #: targets, "none" / 0 = the paper's loss)
 NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.hypothesis_inlier_m": 0.01,
-              "loss.sym_target": "none", "loss.sym_steps": 36, "loss.sph_soft_sigma_deg": 0.0}
+              "loss.sym_target": "none", "loss.sym_steps": 36, "loss.sph_soft_sigma_deg": 0.0,
+              # zoom-in crops, anchored keypoints, roll augmentation, the object phase (issue #13);
+              # the defaults are the paper's pipeline
+              "data.inplane_rot_deg": 0.0, "sphere.norm": False, "model.crop_input": "features",
+              "model.zoom_size": 64, "model.zoom_widths": [16, 48, 64], "model.kp_anchor": False,
+              "model.max_graph_instances": 0, "train.seg_frames": 0, "train.object_steps": 0,
+              "train.object_seg_frames": 0}
+#: deliberate changes of the CPU profiles since the golden (issue #13: the training recipe that
+#: learns poses in the demo's budget; docs/network.md, "What our own choices bought")
+PROFILE_CHANGES = {"mini": MINI_RECIPE, "small": SMALL_RECIPE, "paper": {}}
 
 
 def _without_legacy(d: dict) -> dict:
@@ -37,27 +60,35 @@ def _without_legacy(d: dict) -> dict:
     return d
 
 
-def _today(golden: dict) -> dict:
-    """The golden resolved tree as today's: legacy keys gone, NEW_FIELDS at their defaults."""
+def _today(golden: dict, changes: dict | None = None) -> dict:
+    """The golden resolved tree as today's: legacy keys gone, NEW_FIELDS at their defaults, then
+    ``changes`` (dotted key → value)."""
     d = _without_legacy(golden)
-    for key, value in NEW_FIELDS.items():
+    for key, value in {**NEW_FIELDS, **(changes or {})}.items():
         sect, name = key.split(".")
         d[sect][name] = value
     return d
 
 
 @pytest.mark.parametrize("profile", PROFILES)
-def test_profiles_resolve_to_the_values_before_the_refactor(profile):
+def test_profiles_resolve_to_the_golden_plus_the_named_changes(profile):
     now = config_to_dict(load_config(profile))
-    assert now == _today(GOLDEN["config"][profile])
+    assert now == _today(GOLDEN["config"][profile], PROFILE_CHANGES[profile])
     assert config_to_dict(profile_config(profile)) == now
 
 
 @pytest.mark.parametrize("profile", PROFILES)
-def test_an_old_resolved_config_reads_as_today(profile):
-    """runs/demo and ablation caches hold config.json files with the removed keys."""
-    assert config_from_dict(GOLDEN["config"][profile]) == load_config(profile)
-    assert config_hash(config_from_dict(GOLDEN["config"][profile])) == HASHES[profile]
+def test_an_old_resolved_config_reads_as_it_was_trained(profile):
+    """runs/demo and ablation caches hold config.json files with the removed keys and without
+    the new ones: those read as their defaults (the behaviour the run was trained with), not as
+    what the profile sets today (config.load.SINCE_KEYS)."""
+    old = GOLDEN["config"][profile]
+    assert config_to_dict(config_from_dict(old)) == _today(old)
+    assert config_hash(config_from_dict(old)) == OLD_HASHES[profile]
+    assert set(PROFILE_CHANGES[profile]) - set(NEW_FIELDS) <= {f"{s}.{k}" for s, d in old.items()
+                                                              if isinstance(d, dict) for k in d}
+    assert set(NEW_FIELDS) - {"model.hypotheses", "model.hypothesis_nms_cells",
+                              "model.hypothesis_inlier_m"} <= set(SINCE_KEYS)
 
 
 def test_profile_hashes_are_pinned():

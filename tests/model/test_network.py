@@ -22,6 +22,10 @@ VARIANTS = {
     "plane": ["model.use_depth=false"],
     "icp": ["model.icp=true"],
     "poisson": ["model.sampler=poisson"],
+    "zoom": ["model.crop_input=image", "model.zoom_size=16", "model.zoom_widths=4,4,8"],
+    "anchored": ["model.kp_anchor=true", "sphere.norm=true"],
+    "zoom_plane_anchored": ["model.crop_input=image", "model.zoom_size=16", "model.zoom_widths=4,4,8",
+                            "model.kp_anchor=true", "model.use_depth=false"],
 }
 
 
@@ -43,7 +47,7 @@ def test_variant_trains_and_predicts(tiny, name):
     dead = [n for n, p in net.named_parameters() if p.grad is not None and not torch.isfinite(p.grad).all()]
     assert not dead
     net.cfg.model.oracle_masks = True
-    depth = None if name == "plane" else batch["depth"]
+    depth = None if "plane" in name else batch["depth"]
     dets = net.predict(batch["rgb"], depth, batch["K"], batch["instances"])
     assert [len(d) for d in dets] == [2, 2]
     for d in dets[0]:
@@ -58,6 +62,8 @@ def test_variant_modules_follow_the_switches(tiny):
     assert _modules([]) == {"rot_head", "decoder"}
     assert _modules(["model.use_sphere=false"]) == {"baseline", "decoder"}
     assert _modules(["model.refine=false"]) == {"rot_head", "baseline"}
+    assert _modules(["model.crop_input=image", "model.zoom_size=16"]) == {"zoom", "rot_head", "decoder"}
+    assert _modules(["model.kp_anchor=true"]) == {"rot_head", "baseline", "decoder"}
     assert _modules(["model.regression=cnn"]) == {"rot_head", "point_head"}
     assert _modules(["model.regression=cnn", "model.target=parameter"]) == {"rot_head", "baseline"}
     net = build_model(tiny.config("model.target=parameter"), tiny.meta())
@@ -67,7 +73,7 @@ def test_variant_modules_follow_the_switches(tiny):
 
 def _used_modules(tiny, extra):
     net = build_model(tiny.config(*extra), tiny.meta())
-    return {n for n in ("rot_head", "baseline", "decoder", "point_head") if getattr(net, n) is not None}
+    return {n for n in ("zoom", "rot_head", "baseline", "decoder", "point_head") if getattr(net, n) is not None}
 
 
 WEIGHTS = {"loss_seg": "w_seg", "loss_sph": "w_sph", "loss_cd": "w_cd", "loss_kp": "w_kp", "loss_param": "w_param"}

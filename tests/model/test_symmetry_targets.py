@@ -252,8 +252,9 @@ def test_config_checks_the_new_keys(tiny):
     for bad in ("loss.sym_target=all", "loss.sym_steps=0", "loss.sph_soft_sigma_deg=-1"):
         with pytest.raises(SphposeError, match=bad.split("=")[0]):
             tiny.config(bad)
-    c = load_config("mini")
+    c = load_config("paper")   # the paper's loss; the CPU profiles' recipe uses canonical targets
     assert (c.loss.sym_target, c.loss.sym_steps, c.loss.sph_soft_sigma_deg) == ("none", 36, 0.0)
+    assert load_config("mini").loss.sym_target == "canonical"
 
 
 def test_meta_carries_the_symmetries(tmp_path, tiny):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 import torch
 from e3nn import o3
 
@@ -84,8 +85,10 @@ def test_polynomial_activation_is_exactly_equivariant_on_a_fine_grid():
     assert _rel(act(rotate_so3(F, Q, L)), rotate_so3(act(F), Q, L)) < 1e-4
 
 
-def test_whole_stack_equivariant():
-    stack = SphereStack(2, 4, (4, 4, 4, 1), L, act_grid=3 * L + 2, act="square")
+@pytest.mark.parametrize("norm", [False, True])
+def test_whole_stack_equivariant(norm):
+    """With ``sphere.norm`` the SO3Norm layers (batch RMS, training mode) keep it exact."""
+    stack = SphereStack(2, 4, (4, 4, 4, 1), L, act_grid=3 * L + 2, act="square", norm=norm)
     Q = o3.rand_matrix()
     f = torch.randn(2, 2, (L + 1) ** 2)
     out, _ = stack(f)

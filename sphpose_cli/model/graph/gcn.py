@@ -105,7 +105,8 @@ def params_to_pose(params: torch.Tensor, centre_m: torch.Tensor) -> tuple[torch.
 
 def vertex_inputs(feature_maps: list[torch.Tensor], img_idx: torch.Tensor, image_hw: tuple[int, int],
                   graphs: list[GraphInput], sph_feat: torch.Tensor | None = None,
-                  xyz_scale: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                  xyz_scale: torch.Tensor | None = None,
+                  boxes: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Level-0 vertex input of N objects: CNN features at each vertex's assigned sample ⊕
     ``sph_feat`` ⊕ the vertex coordinates centred on their centroid (÷ ``xyz_scale``).
 
@@ -113,6 +114,7 @@ def vertex_inputs(feature_maps: list[torch.Tensor], img_idx: torch.Tensor, image
         feature_maps: list of (B, C_i, H_i, W_i) whole-image maps; img_idx: (N,) long.
         image_hw: (H, W). graphs: N :class:`GraphInput`. sph_feat: (N, V, C_s) or None.
         xyz_scale: (N,) metres or None (coordinates stay in metres).
+        boxes: (N, 3) pixels when the maps are per-object crops (``sample_feature_maps``).
     Returns:
         h (N, V, ΣC_i + C_s + 3), xyz (N, V, 3) metres camera frame, centre (N, 3) metres.
     """
@@ -121,7 +123,7 @@ def vertex_inputs(feature_maps: list[torch.Tensor], img_idx: torch.Tensor, image
     xyz = stack_graph_field(graphs, "vertices_xyz", dev, dt)
     auv = stack_graph_field(graphs, "assigned_uv", dev, dt)
     centre = xyz.mean(dim=1)
-    parts = [sample_feature_maps(feature_maps, img_idx, auv, image_hw)]
+    parts = [sample_feature_maps(feature_maps, img_idx, auv, image_hw, boxes)]
     if sph_feat is not None:
         parts.append(sph_feat.to(dt))
     rel = xyz - centre[:, None]
@@ -193,7 +195,7 @@ class GraphDecoder(nn.Module):
 
     def forward(self, feature_maps: list[torch.Tensor], img_idx: torch.Tensor, image_hw: tuple[int, int],
                 graphs: list[GraphInput], sph_feat: torch.Tensor | None = None,
-                xyz_scale: torch.Tensor | None = None) -> dict:
+                xyz_scale: torch.Tensor | None = None, boxes: torch.Tensor | None = None) -> dict:
         """Run the graph branch for N objects (N = 1 is the same call).
 
         Args:
@@ -207,6 +209,8 @@ class GraphDecoder(nn.Module):
                 it and the outputs ``offsets``/``kp_offsets`` are in its unit (the network
                 passes the object diameters: O(1) inputs and outputs for any object size);
                 None: metres.
+            boxes: (N, 3) ``(c_u, c_v, side)`` pixels when ``feature_maps`` are per-object
+                crops of those boxes (``model.crop_input=image``), else None.
         Returns:
             dict with
               ``vertices`` (N, V_f, 3) metres camera frame = ``init`` + ``offsets`` · scale;
@@ -223,14 +227,14 @@ class GraphDecoder(nn.Module):
         if self.sph_channels and (sph_feat is None or sph_feat.shape != (N, V0, self.sph_channels)):
             raise ValueError(f"sph_feat must be ({N}, {V0}, {self.sph_channels})")
         h, xyz, centre = vertex_inputs(feature_maps, img_idx, image_hw, graphs,
-                                       sph_feat if self.sph_channels else None, xyz_scale)
+                                       sph_feat if self.sph_channels else None, xyz_scale, boxes)
         uv = stack_graph_field(graphs, "vertices_uv", dev, dt)
         pooled = None
         for g, layers in enumerate(self.groups):
             if g > 0:
                 p = parents[g - 1]
                 h, uv, xyz = unpool_features(h, p), unpool_features(uv, p), unpool_features(xyz, p)
-                h = torch.cat([h, sample_feature_maps(feature_maps, img_idx, uv, image_hw)], dim=2)
+                h = torch.cat([h, sample_feature_maps(feature_maps, img_idx, uv, image_hw, boxes)], dim=2)
             for i, layer in enumerate(layers):
                 if g == len(self.groups) - 1 and i == len(layers) - 1:
                     pooled = h.mean(dim=1)

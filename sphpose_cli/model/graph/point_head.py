@@ -28,10 +28,10 @@ class PointHead(nn.Module):
 
     def forward(self, feature_maps: list[torch.Tensor], img_idx: torch.Tensor, image_hw: tuple[int, int],
                 graphs: list[GraphInput], sph_feat: torch.Tensor | None = None,
-                xyz_scale: torch.Tensor | None = None) -> dict:
+                xyz_scale: torch.Tensor | None = None, boxes: torch.Tensor | None = None) -> dict:
         """Arguments and returned keys as :meth:`GraphDecoder.forward` (level 0 only: V_f = V0;
         ``params`` is None)."""
-        h, xyz, centre = vertex_inputs(feature_maps, img_idx, image_hw, graphs, sph_feat, xyz_scale)
+        h, xyz, centre = vertex_inputs(feature_maps, img_idx, image_hw, graphs, sph_feat, xyz_scale, boxes)
         y = self.net(h)
         offsets = y[..., :3]
         vertices = xyz + offsets if xyz_scale is None else xyz + offsets * xyz_scale.to(xyz)[:, None, None]

@@ -19,7 +19,7 @@ from scipy.stats import qmc
 
 from sphpose_cli.config import SAMPLERS
 from sphpose_cli.errors import SphposeError
-from sphpose_cli.model.crops import grid_sample_per_image
+from sphpose_cli.model.crops import grid_sample_per_image, uv_to_crop
 
 #: ``model.sampler`` values: scipy's Poisson-disc (the paper's) or the stratified stand-in.
 
@@ -157,7 +157,7 @@ def uv_to_grid(uv: torch.Tensor, image_hw: tuple[int, int]) -> torch.Tensor:
 
 
 def sample_feature_maps(feature_maps: list[torch.Tensor], img_idx: torch.Tensor, uv: torch.Tensor,
-                        image_hw: tuple[int, int]) -> torch.Tensor:
+                        image_hw: tuple[int, int], boxes: torch.Tensor | None = None) -> torch.Tensor:
     """Bilinear look-up of whole-image multi-scale maps at N objects' pixels, concatenated.
 
     One ``grid_sample`` call per map for all objects (``crops.grid_sample_per_image``); outside
@@ -169,11 +169,15 @@ def sample_feature_maps(feature_maps: list[torch.Tensor], img_idx: torch.Tensor,
         img_idx: (N,) long, the image of each object.
         uv: (N, P, 2) float pixels (u, v) of the image, pixel centres at integers.
         image_hw: (H, W) image size in pixels.
+        boxes: None, or (N, 3) ``(c_u, c_v, side)`` pixels: the maps are then per-object crops
+            (B = N, ``img_idx`` = 0..N-1) each covering its square box (``model/crops.py``,
+            the zoom-in crops of ``model/zoom.py``).
     Returns:
         (N, P, ΣC_i) features, differentiable w.r.t. the maps (and uv).
     """
     if not feature_maps:
         raise SphposeError("sample_feature_maps: no feature maps")
-    grid = uv_to_grid(uv, image_hw)[:, :, None, :]                                   # (N, P, 1, 2)
+    flat = uv_to_grid(uv, image_hw) if boxes is None else uv_to_crop(uv, boxes.to(uv))
+    grid = flat[:, :, None, :]                                                         # (N, P, 1, 2)
     vals = [grid_sample_per_image(m, img_idx, grid, "border")[..., 0].transpose(1, 2) for m in feature_maps]
     return torch.cat(vals, dim=2)

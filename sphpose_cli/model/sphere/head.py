@@ -28,7 +28,7 @@ from torch.utils.checkpoint import checkpoint
 from sphpose_cli.config import SphereConfig
 from sphpose_cli.geometry.torch_rotations import rot6d_to_R
 from sphpose_cli.model.sphere.fourier import SO3Fourier
-from sphpose_cli.model.sphere.layers import S2Conv, SO3Act, SO3Conv
+from sphpose_cli.model.sphere.layers import S2Conv, SO3Act, SO3Conv, SO3Norm
 from sphpose_cli.model.sphere.projection import HemisphereProjection, sample_alpha_beta_map, uv_to_sphere
 from sphpose_cli.model.sphere.so3grid import R_to_index, index_to_R, orbit_cell_mask, soft_targets, split_index
 
@@ -38,23 +38,25 @@ class SphereStack(nn.Module):
 
     ``forward(f (B, C_in, (L+1)^2)) -> (F (B, C_last, so3_dim), hidden)`` where ``hidden`` is the
     last nonlinearity's grid values (B, C_hidden, n, n, n) (Euler order alpha, beta, gamma).
+    ``norm``: an equivariant :class:`SO3Norm` before every nonlinearity (``sphere.norm``).
     """
 
     def __init__(self, c_in: int, s2_channels: int, so3_channels: tuple[int, ...], L: int,
-                 act_grid: int, act: str = "relu"):
+                 act_grid: int, act: str = "relu", norm: bool = False):
         super().__init__()
         self.s2 = S2Conv(c_in, s2_channels, L)
         chans = (s2_channels,) + tuple(so3_channels)
         self.convs = nn.ModuleList(SO3Conv(a, b, L) for a, b in zip(chans[:-1], chans[1:]))
         self.acts = nn.ModuleList(SO3Act(L, act_grid, act) for _ in range(len(so3_channels)))
+        self.norms = nn.ModuleList(SO3Norm(c) if norm else nn.Identity() for c in chans[:-1])
         self.hidden_channels = chans[-2]
 
     def forward(self, f: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        F, hidden = self.acts[0](self.s2(f), return_grid=True)
+        F, hidden = self.acts[0](self.norms[0](self.s2(f)), return_grid=True)
         for i, conv in enumerate(self.convs):
             F = conv(F)
             if i + 1 < len(self.convs):
-                F, hidden = self.acts[i + 1](F, return_grid=True)
+                F, hidden = self.acts[i + 1](self.norms[i + 1](F), return_grid=True)
         return F, hidden
 
 
@@ -67,7 +69,7 @@ class SphericalHead(nn.Module):
         self.proj = HemisphereProjection(in_channels, cfg.proj_channels, cfg.lmax, cfg.proj_bandwidth,
                                          cfg.proj_radius)
         self.stack = SphereStack(cfg.proj_channels, cfg.s2_channels, cfg.so3_channels, cfg.lmax,
-                                 cfg.act_grid_size, cfg.act)
+                                 cfg.act_grid_size, cfg.act, cfg.norm)
         self.out_grid = SO3Fourier(cfg.lmax, self.G, self.G, self.G)
         self.out_channels = self.stack.hidden_channels
 

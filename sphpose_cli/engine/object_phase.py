@@ -1,0 +1,209 @@
+"""The object phase of training (``train.object_steps``; ours, issue #13 item 5).
+
+The paper trains its stages on top of an already trained segmentation network. Here the
+per-object branches that read zoom-in crops (``model.crop_input=image``: the object CNN, the
+rotation head and, when built, the baseline head) first learn alone, from a cache of the training
+instances' crops taken with their ground-truth masks, before the whole network trains. A step
+then costs the crops' CNN and heads only (no frame decoding, no segmentation, no graph): about
+4× more instances per CPU second, which is what teaches the rotation head in minutes.
+
+Augmentation: each crop is rolled about its own viewing ray by an angle uniform in
+``±data.inplane_rot_deg`` (the image rotated about the crop centre; its ground truth by
+``R_ray Rz R_rayᵀ``, exact for the allocentric rotation the head predicts).
+
+Resumability: the phase is short and deterministic given ``train.seed``; a run killed during it
+starts it again from the initial weights on ``--resume`` (the checkpoint written at its end has
+``object_phase_done``), so a resumed run equals a straight one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from sphpose_cli.engine.schedule import lr_factor
+from sphpose_cli.model.crops import mask_boxes
+from sphpose_cli.model.heads import reference_depth
+from sphpose_cli.model.zoom import zoom_inputs
+from sphpose_cli.utils.progress import Progress
+
+
+@dataclass
+class CropCache:
+    """The training instances as zoom-in crops (N of them).
+
+    x: (N, 6, Z, Z) float32 crops (``model/zoom.py``); boxes: (N, 3) pixels; K: (N, 3, 3);
+    z_ref: (N,) metres; cls: (N,) long class index (1-based); R: (N, 3, 3), t: (N, 3) metres,
+    the ground-truth ``R_m2c``, ``t_m2c``.
+    """
+
+    x: torch.Tensor
+    boxes: torch.Tensor
+    K: torch.Tensor
+    z_ref: torch.Tensor
+    cls: torch.Tensor
+    R: torch.Tensor
+    t: torch.Tensor
+
+    def __len__(self) -> int:
+        return int(self.cls.shape[0])
+
+
+@torch.no_grad()
+def build_crop_cache(model, dataset, progress: Progress | None = None) -> CropCache:
+    """Crop every instance of ``dataset`` (a :class:`~sphpose_cli.data.loader.PoseDataset`
+    without augmentation) with its GT mask, as the network's object stage does."""
+    m = model.cfg.model
+    use_depth = m.use_depth
+    parts: dict[str, list] = {k: [] for k in ("x", "boxes", "K", "z_ref", "cls", "R", "t")}
+    if progress is not None:
+        progress.start(len(dataset), "crops")
+    for i in range(len(dataset)):
+        item = dataset[i]
+        insts = [d for d in item["instances"] if bool(d["mask"].any())]
+        if progress is not None:
+            progress.advance(1)
+        if not insts:
+            continue
+        masks = [d["mask"].numpy() for d in insts]
+        boxes = torch.tensor(mask_boxes(masks, m.crop_margin), dtype=torch.float32)
+        cls = torch.tensor([int(d["cls"]) for d in insts])
+        diam = model.diam[cls - 1].cpu()
+        depth = item["depth"][0].numpy() if use_depth else None
+        K = item["K"].float()
+        z_ref = torch.tensor([reference_depth(mk, depth, float(d), float(b[2]), float(K[0, 0]), m.crop_margin)
+                              for mk, d, b in zip(masks, diam.tolist(), boxes)], dtype=torch.float32)
+        mask_t = torch.from_numpy(np.stack(masks)).float()[:, None]
+        x = zoom_inputs(item["rgb"][None], item["depth"][None] if use_depth else None, mask_t,
+                        torch.zeros(len(insts), dtype=torch.long), boxes, m.zoom_size, z_ref, diam)
+        for k, v in (("x", x), ("boxes", boxes), ("K", K.expand(len(insts), 3, 3)), ("z_ref", z_ref),
+                     ("cls", cls), ("R", torch.stack([d["R_m2c"] for d in insts]).float()),
+                     ("t", torch.stack([d["t_m2c"] for d in insts]).float())):
+            parts[k].append(v)
+    return CropCache(**{k: torch.cat(v) for k, v in parts.items()})
+
+
+def roll_about_ray(x: torch.Tensor, R_ray: torch.Tensor, R: torch.Tensor, t: torch.Tensor,
+                   theta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Crops rolled about their viewing rays.
+
+    Args:
+        x: (N, C, Z, Z) crops; R_ray: (N, 3, 3) each crop's ray rotation
+            (``geometry.torch_rotations.ray_rotation``); R (N, 3, 3), t (N, 3): the GT pose;
+            theta: (N,) radians.
+    Returns:
+        ``(x', R', t')``: the crops' content rotated by ``theta`` about their centre (x towards
+        y, as :func:`sphpose_cli.data.inplane.roll_rotation`; zeros enter at the corners) and the
+        pose moved by ``R_ray Rz(theta) R_rayᵀ``.
+    """
+    c, s = torch.cos(theta).to(x), torch.sin(theta).to(x)
+    N = x.shape[0]
+    A = x.new_zeros((N, 2, 3))            # output pixel p reads the input at R2(-theta) p
+    A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1] = c, s, -s, c
+    grid = F.affine_grid(A, list(x.shape), align_corners=False)
+    x2 = F.grid_sample(x, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+    Rz = x.new_zeros((N, 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+    M = R_ray @ Rz @ R_ray.transpose(1, 2)
+    return x2, M @ R, (M @ t[:, :, None])[:, :, 0]
+
+
+def object_phase_losses(model, cache: CropCache, idx: torch.Tensor, theta: torch.Tensor) -> dict:
+    """The rotation-head and baseline losses of the cached instances ``idx`` rolled by ``theta``
+    (the network's own ``_object_losses``: symmetry-aware targets, CE, point loss)."""
+    from sphpose_cli.geometry.torch_rotations import ray_rotation
+
+    dev = next(model.parameters()).device
+    boxes, K = cache.boxes[idx].to(dev), cache.K[idx].to(dev)
+    R_ray = ray_rotation(boxes[:, :2], K)
+    x, R, t = roll_about_ray(cache.x[idx].to(dev), R_ray, cache.R[idx].to(dev), cache.t[idx].to(dev),
+                             theta.to(dev))
+    _, crop = model.zoom_stage(x)
+    out = model.coarse_stage(crop, boxes, K, cache.cls[idx].to(dev), cache.z_ref[idx].to(dev))
+    objs = [{"R": R[i], "t": t[i]} for i in range(len(idx))]
+    res = model._object_losses(out, objs, K, None)
+    w = model.cfg.loss
+    loss = sum(w.w_sph * v if k == "loss_sph" else w.w_param * v for k, v in res.items())
+    return {"loss": loss, **res}
+
+
+def _seg_batches(train_set, n: int, seed: int):
+    """Endless batches of ``n`` augmented training frames, epoch after epoch (seeded)."""
+    from sphpose_cli.data.loader import EpochSampler, make_loader
+
+    sampler = EpochSampler(len(train_set), seed)
+    epoch = 0
+    while True:
+        sampler.set_epoch(epoch)
+        yield from make_loader(train_set, sampler, n, 0, drop_last=True)
+        epoch += 1
+
+
+def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress | None = None,
+                     log=None, train_set=None) -> None:
+    """``cfg.train.object_steps`` AdamW steps of the object branches on ``cache`` (in place).
+
+    Batches of ``cfg.model.max_train_instances`` (64 when 0) instances drawn without replacement
+    by a generator seeded with ``seed``; the learning rate ``train.lr`` with a warm-up of 5 % and a
+    cosine decay over the phase. With ``train.object_seg_frames`` > 0 and ``train_set`` (the
+    augmented training frames), each step also trains the segmentation CNN on that many frames
+    (its loss weighted ``loss.w_seg``): the object phase then costs the segmentation little of
+    the budget it needs. ``log`` (a :class:`~sphpose_cli.engine.logging.MetricsLog`) receives a
+    ``{"event": "object_step", ...}`` record every ``train.log_every`` steps.
+    """
+    tc = cfg.train
+    steps = int(tc.object_steps)
+    n_seg = int(tc.object_seg_frames) if train_set is not None else 0
+    train_seg = ("seg",) if n_seg else ()
+    params = [p for name, p in model.named_parameters()
+              if name.split(".")[0] in ("zoom", "rot_head", "baseline") + train_seg and p.requires_grad]
+    frames = _seg_batches(train_set, n_seg, seed) if n_seg else None
+    opt = torch.optim.AdamW(params, lr=tc.lr, weight_decay=tc.weight_decay)
+    warm = max(1, steps // 20)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, steps, warm, "cosine"))
+    rng = np.random.default_rng([int(seed), 20261])
+    bs = min(int(cfg.model.max_train_instances) or 64, len(cache))
+    max_roll = math.radians(cfg.data.inplane_rot_deg)
+    model.train()
+    if progress is not None:
+        progress.start(steps, "objects")
+    for step in range(1, steps + 1):
+        idx = torch.from_numpy(rng.choice(len(cache), bs, replace=False))
+        theta = torch.from_numpy(rng.uniform(-max_roll, max_roll, bs)).float()
+        out = object_phase_losses(model, cache, idx, theta)
+        if frames is not None:
+            batch = next(frames)
+            dev = next(model.parameters()).device
+            logits = model.seg(batch["rgb"].to(dev))["logits"]
+            out["loss_seg"] = F.cross_entropy(logits, batch["label"].to(dev))
+            out["loss"] = out["loss"] + cfg.loss.w_seg * out["loss_seg"]
+        opt.zero_grad(set_to_none=True)
+        out["loss"].backward()
+        if tc.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(params, tc.grad_clip)
+        opt.step()
+        sched.step()
+        if log is not None and (step % max(int(tc.log_every), 1) == 0 or step == steps):
+            log.write({"event": "object_step", "object_step": step, "global_step": 0,
+                       **{k: float(v.detach()) for k, v in out.items()}, "lr": opt.param_groups[0]["lr"]})
+        if progress is not None:
+            progress.advance(1, status=f"objects loss {float(out['loss'].detach()):.4f}")
+
+
+def object_phase(model, ds, meta, cfg, train_set, progress: Progress | None = None, log=None) -> bool:
+    """The whole phase for a trainer: cache the crops of ``train_set``'s frames (unaugmented),
+    then :func:`run_object_phase` (segmentation frames from ``train_set`` itself). False when
+    interrupted (Ctrl-C; the model is then half-trained and the caller saves nothing)."""
+    from sphpose_cli.data.loader import PoseDataset
+
+    plain = PoseDataset(ds, [], meta, cfg, train=False, frames=train_set.frames)
+    try:
+        cache = build_crop_cache(model, plain, progress)
+        run_object_phase(model, cache, cfg, int(cfg.train.seed), progress, log, train_set)
+    except KeyboardInterrupt:
+        return False
+    return True

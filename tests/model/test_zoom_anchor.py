@@ -1,0 +1,106 @@
+"""Zoom-in crops (``model.crop_input=image``), per-object crop maps sampled at image pixels, and
+keypoints anchored on the coarse pose (``model.kp_anchor``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from sphpose_cli.model.crops import crop_maps, mask_boxes
+from sphpose_cli.model.graph.sampling import sample_feature_maps
+from sphpose_cli.model.network import _np_mask, build_model
+from sphpose_cli.model.poses import refined_pose
+from sphpose_cli.model.zoom import ZOOM_CHANNELS, ZoomCNN, zoom_inputs
+
+ZOOM = ["model.crop_input=image", "model.zoom_size=16", "model.zoom_widths=4,6,8"]
+
+
+def _objects(batch):
+    return [dict(b=b, cls=int(i["cls"]), mask=_np_mask(i["mask"])) for b, lst in enumerate(batch["instances"])
+            for i in lst]
+
+
+def test_zoom_inputs_channels(tiny):
+    """RGB is the image's crop; the mask channel is 1 inside the (rectangular) mask; the tiny
+    objects have constant depth, so the relative depth is 0 where valid and validity is 1
+    exactly on the mask's interior and 0 off it."""
+    batch = tiny.batch()
+    objs = _objects(batch)
+    boxes = torch.tensor(mask_boxes([o["mask"] for o in objs], 0.15), dtype=torch.float32)
+    b_idx = torch.tensor([o["b"] for o in objs])
+    masks = torch.from_numpy(np.stack([o["mask"] for o in objs])).float()[:, None]
+    z_ref = torch.tensor([float(batch["depth"][o["b"], 0][torch.from_numpy(o["mask"])].median()) for o in objs])
+    x = zoom_inputs(batch["rgb"], batch["depth"], masks, b_idx, boxes, 16, z_ref, torch.full((4,), 0.1))
+    assert x.shape == (4, ZOOM_CHANNELS, 16, 16)
+    torch.testing.assert_close(x[:, :3], crop_maps(batch["rgb"], b_idx, boxes, 16))
+    inside = x[:, 3] > 0.999
+    assert inside[:, 8, 8].all() and not inside[:, 0, 0].any()
+    valid = x[:, 5] > 0
+    assert torch.equal(valid & inside, inside) and not valid[:, 0, 0].any()
+    assert x[:, 4][valid].abs().max() < 1e-5
+    no_depth = zoom_inputs(batch["rgb"], None, masks, b_idx, boxes, 16, z_ref, torch.full((4,), 0.1))
+    assert torch.equal(no_depth[:, 4:], torch.zeros_like(no_depth[:, 4:]))
+    f4, f2 = ZoomCNN((4, 6, 8))(x)
+    assert f4.shape == (4, 6, 4, 4) and f2.shape == (4, 4, 8, 8)
+
+
+def test_crop_maps_sampled_at_image_pixels_equal_the_image_maps():
+    """A map linear in (u, v) is reproduced exactly by bilinear crops and look-ups, so sampling the
+    per-object crops at image pixels (``boxes``) equals sampling the image map there."""
+    H, W = 40, 50
+    v, u = torch.meshgrid(torch.arange(H, dtype=torch.float64), torch.arange(W, dtype=torch.float64), indexing="ij")
+    maps = torch.stack([0.3 * u - 0.1 * v + 2, 0.05 * v]).expand(2, 2, H, W).clone()
+    maps[1] *= -1.5
+    boxes = torch.tensor([[20.0, 15.0, 16.0], [30.0, 22.0, 11.0], [25.0, 20.0, 24.0]], dtype=torch.float64)
+    b_idx = torch.tensor([0, 1, 1])
+    crops = crop_maps(maps, b_idx, boxes, 12)
+    rng = np.random.default_rng(0)
+    # points well inside each box (the crop's outer half-cells are extrapolated by 'border')
+    uv = boxes[:, None, :2] + torch.from_numpy(rng.uniform(-0.35, 0.35, (3, 20, 2))) * boxes[:, None, 2:3]
+    direct = sample_feature_maps([maps], b_idx, uv, (H, W))
+    via_crops = sample_feature_maps([crops], torch.arange(3), uv, (H, W), boxes)
+    torch.testing.assert_close(via_crops, direct, rtol=0, atol=1e-9)
+
+
+def test_zoom_network_trains_and_equals_per_object(tiny):
+    """The zoom path reaches its parameters, and (eval mode) N objects = each object alone."""
+    torch.manual_seed(0)
+    net = build_model(tiny.config(*ZOOM, "sphere.norm=true"), tiny.meta())
+    batch = tiny.batch()
+    net(batch)["loss"].backward()
+    missing = [n for n, p in net.named_parameters() if p.requires_grad and p.grad is None and not n.startswith("seg.")
+               or (n.startswith("zoom.") and p.grad is not None and p.grad.abs().sum() == 0)]
+    assert not missing
+    assert any(n.startswith("rot_head.stack.norms.") for n, _ in net.named_parameters())
+    net.eval()
+    objs = _objects(batch)
+    depth = batch["depth"][:, 0].numpy()
+    with torch.no_grad():
+        seg = net.seg(batch["rgb"])
+        all_ = net._objects(seg, objs, batch["K"], depth, np.random.default_rng(0), rgb=batch["rgb"])
+        for i, o in enumerate(objs):
+            one = net._objects(seg, [o], batch["K"], depth, np.random.default_rng(0), rgb=batch["rgb"])
+            torch.testing.assert_close(all_["rot_out"]["coeffs"][i], one["rot_out"]["coeffs"][0], rtol=0, atol=1e-5)
+
+
+def test_anchored_keypoints_with_zero_residual_give_the_coarse_pose(tiny):
+    """With the graph's output layer zeroed (no residual, no deformation), every vertex votes the
+    anchor keypoints R_coarse · kp + t_coarse, so the fitted pose is (R_coarse, t_coarse)."""
+    torch.manual_seed(0)
+    cfg = tiny.config(*ZOOM, "model.kp_anchor=true")
+    net = build_model(cfg, tiny.meta()).eval()
+    assert net.baseline is not None
+    for p in net.decoder.groups[-1][-1].parameters():
+        p.data.zero_()
+    batch = tiny.batch()
+    objs = _objects(batch)
+    depth = batch["depth"][:, 0].numpy()
+    with torch.no_grad():
+        out = net._objects(net.seg(batch["rgb"]), objs, batch["K"], depth, np.random.default_rng(0), rgb=batch["rgb"])
+    for i, o in enumerate(objs):
+        ci = o["cls"] - 1
+        R, t = refined_pose(out, i, o["mask"], batch["K"][o["b"]].double().numpy(), depth[o["b"]],
+                            net.kp_model[ci].double().numpy(), float(net.diam[ci]),
+                            net.meta.model_points[net.meta.obj_of(o["cls"])], cfg)
+        np.testing.assert_allclose(R, out["R_coarse"][i].double().numpy(), atol=1e-4)
+        np.testing.assert_allclose(t, out["base_t"][i].double().numpy(), atol=1e-5)
