@@ -125,7 +125,7 @@ def write_learning_curve(metrics_path: str | Path, out_csv: str | Path, out_png:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(CURVE_COLUMNS)
     for r in rows:
-        w.writerow(["" if r.get(c) is None else (f"{r[c]:.3f}" if isinstance(r[c], float) else r[c])
+        w.writerow(["" if r.get(c) is None else (f"{r[c]:.6g}" if isinstance(r[c], float) else r[c])
                     for c in CURVE_COLUMNS])
     write_text(out_csv, buf.getvalue())
     if out_png is not None and rows:

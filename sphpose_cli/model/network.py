@@ -5,7 +5,9 @@ once for the N objects of a batch (leading N). Per image: segmentation CNN → (
 logits, per-pixel features, multi-scale taps. Per object (GT visible masks at training,
 predicted masks — ``model/masks.py``, or GT for oracle runs — at inference):
 
-1. crop the per-pixel features ⊕ the mask to ``crop_size²`` around the mask (``model/crops.py``);
+1. crop the per-pixel features ⊕ the mask to ``crop_size²`` around the mask (``model/crops.py``),
+   or (``model.crop_input=image``) crop RGB + mask + depth from the image at ``zoom_size²`` and run
+   the object CNN (``model/zoom.py``), whose maps then feed steps 2 and 4;
 2. rotation head (``model/sphere``: spherical correlation on the G³ grid, or MLP) → coarse
    allocentric rotation, turned to ``R_m2c`` by the crop centre's viewing ray
    (``geometry/torch_rotations.py``); the baseline head (``model/heads.py``) where needed;
@@ -15,8 +17,8 @@ predicted masks — ``model/masks.py``, or GT for oracle runs — at inference):
 4. vertex features = CNN taps at the assigned samples ⊕ spherical features at the same 2D
    points ⊕ the coarse rotation (6D, detached) ⊕ [global descriptor] ⊕ vertex coordinates →
    GCN with two unpoolings (``model/graph/gcn.py``, or the per-point ``cnn`` head,
-   ``graph/point_head.py``) → deformation and keypoint offsets, in object diameters; losses
-   ``model/graph/losses.py``;
+   ``graph/point_head.py``) → deformation and keypoint offsets, in object diameters (with
+   ``model.kp_anchor`` residuals to the coarse pose's keypoints); losses ``model/object_losses.py``;
 5. voting (MeanShift) → Kabsch with depth, EPnP+RANSAC without → [ICP] → ``R_m2c, t_m2c``
    (``model/poses.py``); [``model.hypotheses > 1``: the head's top cells verified by depth,
    ``model/hypotheses.py``].
