@@ -192,7 +192,8 @@ def test_best_checkpoint_follows_validation(toy_data, tmp_path, factory, monkeyp
 def test_resume_is_bit_for_bit_on_the_real_network(toy_data, tmp_path):
     """The same check with PoseNet (segmentation, spherical head, graph): its randomness (dropout,
     Poisson-disc sampling seeded from the torch RNG) must be restored too."""
-    kw = dict(epochs=2, overrides=["train.batch_size=4", "train.log_every=1"])
+    # the epochs' resume (the object phase's is test_object_phase_runs_first_and_resumes_bit_for_bit)
+    kw = dict(epochs=2, overrides=["train.batch_size=4", "train.log_every=1", "train.object_steps=0"])
     run_train(_opts(toy_data, tmp_path / "straight", **kw))
 
     def killer(steps):
