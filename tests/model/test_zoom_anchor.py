@@ -68,9 +68,10 @@ def test_zoom_network_trains_and_equals_per_object(tiny):
     net = build_model(tiny.config(*ZOOM, "sphere.norm=true"), tiny.meta())
     batch = tiny.batch()
     net(batch)["loss"].backward()
-    missing = [n for n, p in net.named_parameters() if p.requires_grad and p.grad is None and not n.startswith("seg.")
-               or (n.startswith("zoom.") and p.grad is not None and p.grad.abs().sum() == 0)]
-    assert not missing
+    missing = [n for n, p in net.named_parameters() if p.requires_grad and p.grad is None]
+    assert not missing, missing[:5]
+    assert all(float(p.grad.abs().sum()) > 0 for n, p in net.named_parameters() if n.startswith("zoom."))
+    assert net.seg.final is None   # the segmentation CNN only segments
     assert any(n.startswith("rot_head.stack.norms.") for n, _ in net.named_parameters())
     net.eval()
     objs = _objects(batch)
