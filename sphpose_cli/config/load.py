@@ -40,19 +40,17 @@ LEGACY_KEYS: dict[str, str | None] = {
     "sphere.point_size": None,                # never read
 }
 
-#: keys ``sphpose infer --set`` may change on a trained run: read after the weights (masks,
-#: graph initialisation, voting, fitting, ICP, the coarse/refined read-out); no parameter's shape
-#: or meaning depends on them.
 # Fields added after runs were first written (issue #13) whose profile values differ from their
 # defaults: a resolved config that lacks one was trained with its default (the paper's
 # behaviour), not with what the profile sets today (``config_from_dict``).
 SINCE_KEYS = ("data.inplane_rot_deg", "sphere.norm", "model.crop_input", "model.zoom_size", "model.zoom_widths",
               "model.kp_anchor", "model.max_graph_instances", "train.seg_frames", "train.object_steps",
-              "train.object_seg_frames",
-              "loss.sym_target",
-              "loss.sym_steps", "loss.sph_soft_sigma_deg")
+              "train.object_seg_frames", "loss.sym_target", "loss.sym_steps", "loss.sph_soft_sigma_deg")
 _ALWAYS_WRITTEN = (("model", "crop_size"), ("seg", "widths"), ("train", "epochs"), ("graph", "grid_size"))
 
+#: keys ``sphpose infer --set`` may change on a trained run: read after the weights (masks,
+#: graph initialisation, voting, fitting, ICP, the coarse/refined read-out); no parameter's shape
+#: or meaning depends on them.
 INFERENCE_KEYS = frozenset({
     "model.refine", "model.icp", "model.oracle_masks", "model.use_depth", "model.mask_depth_band",
     "model.min_mask_px", "model.t_from_centre", "model.sampler",

@@ -25,9 +25,12 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from sphpose_cli.data.loader import EpochSampler, PoseDataset, make_loader
 from sphpose_cli.engine.schedule import lr_factor
+from sphpose_cli.geometry.torch_rotations import ray_rotation
 from sphpose_cli.model.crops import mask_boxes
 from sphpose_cli.model.heads import reference_depth
+from sphpose_cli.model.object_losses import object_losses, total_loss
 from sphpose_cli.model.zoom import zoom_inputs
 from sphpose_cli.utils.progress import Progress
 
@@ -114,9 +117,8 @@ def roll_about_ray(x: torch.Tensor, R_ray: torch.Tensor, R: torch.Tensor, t: tor
 
 def object_phase_losses(model, cache: CropCache, idx: torch.Tensor, theta: torch.Tensor) -> dict:
     """The rotation-head and baseline losses of the cached instances ``idx`` rolled by ``theta``
-    (the network's own ``_object_losses``: symmetry-aware targets, CE, point loss)."""
-    from sphpose_cli.geometry.torch_rotations import ray_rotation
-
+    (the network's own :func:`~sphpose_cli.model.object_losses.object_losses`: symmetry-aware
+    targets, CE, point loss) and their weighted sum ``loss``."""
     dev = next(model.parameters()).device
     boxes, K = cache.boxes[idx].to(dev), cache.K[idx].to(dev)
     R_ray = ray_rotation(boxes[:, :2], K)
@@ -125,16 +127,12 @@ def object_phase_losses(model, cache: CropCache, idx: torch.Tensor, theta: torch
     _, crop = model.zoom_stage(x)
     out = model.coarse_stage(crop, boxes, K, cache.cls[idx].to(dev), cache.z_ref[idx].to(dev))
     objs = [{"R": R[i], "t": t[i]} for i in range(len(idx))]
-    res = model._object_losses(out, objs, K, None)
-    w = model.cfg.loss
-    loss = sum(w.w_sph * v if k == "loss_sph" else w.w_param * v for k, v in res.items())
-    return {"loss": loss, **res}
+    res = object_losses(model, out, objs, None)
+    return {"loss": total_loss(res, model.cfg.loss), **res}
 
 
 def _seg_batches(train_set, n: int, seed: int):
     """Endless batches of ``n`` augmented training frames, epoch after epoch (seeded)."""
-    from sphpose_cli.data.loader import EpochSampler, make_loader
-
     sampler = EpochSampler(len(train_set), seed)
     epoch = 0
     while True:
@@ -180,7 +178,7 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
             dev = next(model.parameters()).device
             logits = model.seg(batch["rgb"].to(dev))["logits"]
             out["loss_seg"] = F.cross_entropy(logits, batch["label"].to(dev))
-            out["loss"] = out["loss"] + cfg.loss.w_seg * out["loss_seg"]
+            out["loss"] = out["loss"] + total_loss({"loss_seg": out["loss_seg"]}, cfg.loss)
         opt.zero_grad(set_to_none=True)
         out["loss"].backward()
         if tc.grad_clip > 0:
@@ -198,8 +196,6 @@ def object_phase(model, ds, meta, cfg, train_set, progress: Progress | None = No
     """The whole phase for a trainer: cache the crops of ``train_set``'s frames (unaugmented),
     then :func:`run_object_phase` (segmentation frames from ``train_set`` itself). False when
     interrupted (Ctrl-C; the model is then half-trained and the caller saves nothing)."""
-    from sphpose_cli.data.loader import PoseDataset
-
     plain = PoseDataset(ds, [], meta, cfg, train=False, frames=train_set.frames)
     try:
         cache = build_crop_cache(model, plain, progress)

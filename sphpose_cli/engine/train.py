@@ -182,6 +182,7 @@ class _Trainer:
         # time spent training (validation excluded), carried across resumes: the learning
         # curve's x axis. Wall seconds of the loop and CPU seconds of this process.
         self.clock = TrainClock()
+        self.object_done = bool((ck or {}).get("object_phase_done", False))  # train.object_steps
         if ck is not None:
             model.load_state_dict(ck["model"])
             self.opt.load_state_dict(ck["optimizer"])
@@ -233,8 +234,7 @@ class _Trainer:
                 "best_metric": self.best, "world_size": self.info.world_size,
                 "epoch_sums": dict(self.sums), "epoch_count": self.count,
                 "train_seconds": self.clock.wall_s, "train_cpu_seconds": self.clock.cpu_s,
-                "object_phase_done": bool(getattr(self, "object_done", False))}
-
+                "object_phase_done": self.object_done}
 
     def _save(self, epoch: int, epoch_step: int, global_step: int, rng_now: dict | None = None,
               best: bool = False) -> None:
@@ -252,7 +252,6 @@ class _Trainer:
         ck = self._setup()
         self._build(ck)  # every input is checked by now: the run folder may be created
         status = "finished"
-        self.object_done = bool((ck or {}).get("object_phase_done", False))
         with removed_on_error(self.out, keep=(self.ckpt_dir / "latest.pt").is_file, enabled=self.info.is_main):
             self._write_config()
             if not self._object_phase():

@@ -51,7 +51,7 @@ from sphpose_cli.model.poses import final_pose
 from sphpose_cli.model.segmentation import SegmentationNet
 from sphpose_cli.model.sphere import build_rotation_head
 from sphpose_cli.model.symmetry import SymmetryGroup, group_members
-from sphpose_cli.model.object_losses import object_losses
+from sphpose_cli.model.object_losses import object_losses, total_loss
 from sphpose_cli.model.zoom import ZoomCNN, zoom_inputs
 
 STAGES = ("segmentation", "spherical", "sampling_matching", "gcn", "voting_fitting")
@@ -283,9 +283,7 @@ class PoseNet(nn.Module):
             out = self._objects(seg_out, objs, batch["K"].to(rgb.device), depth_np, rng, rgb=rgb,
                                 n_graph=m.max_graph_instances or None)
             losses.update(self._object_losses(out, objs, batch["K"], rng))
-        total = w.w_seg * losses["loss_seg"] + w.w_sph * losses["loss_sph"] + w.w_cd * losses["loss_cd"] \
-            + w.w_kp * losses["loss_kp"] + (w.w_param * losses["loss_param"] if has_param else 0.0)
-        return {"loss": total, **losses}
+        return {"loss": total_loss(losses, w), **losses}
 
     def _object_losses(self, out: dict, objs: list[dict], K: torch.Tensor, rng) -> dict:
         """Per-object losses of the object stage's ``out`` (``model/object_losses.py``)."""

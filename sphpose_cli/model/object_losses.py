@@ -12,6 +12,16 @@ from sphpose_cli.model.graph import (chamfer_distance, keypoint_offset_targets, 
 from sphpose_cli.model.symmetry import symmetric_targets
 
 
+def total_loss(losses: dict, w) -> torch.Tensor:
+    """The training loss: each term ``loss_<name>`` of ``losses`` times its weight ``w.w_<name>``
+    (``cfg.loss``), summed in the dict's order."""
+    terms = [getattr(w, "w_" + name[len("loss_"):]) * v for name, v in losses.items()]
+    total = terms[0]
+    for t in terms[1:]:
+        total = total + t
+    return total
+
+
 def _np(x: torch.Tensor) -> np.ndarray:
     return x.detach().cpu().double().numpy()
 

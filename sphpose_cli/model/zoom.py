@@ -63,7 +63,8 @@ class ZoomCNN(nn.Module):
     rotation head (with the mask appended) and both feed the graph's vertex look-ups. The
     stride-8 stage gives every stride-4 cell the whole crop as context; the decoder fuses each
     skip with a 1×1 convolution before its 3×3 one (the step time is dominated by convolutions
-    over N objects: ~1.6 GFLOP per 64 crops of 64² at the default widths).
+    over N objects: ~1.6 GFLOP per 64 crops of 64² at the default widths, counted from the
+    layer shapes).
 
     Args:
         widths: (w1, w2, w3) channels at strides 2, 4 and 8.
