@@ -91,8 +91,8 @@ def run(extra: list[str]) -> dict:
     lab[:, 8:26, 26:36] = 1
     lab[:, 20:38, 36:44] = 1
 
-    def fake(rgb):
-        o = orig(rgb)
+    def fake(rgb, depth=None):
+        o = orig(rgb, depth)
         o["logits"] = 10.0 * torch.nn.functional.one_hot(lab, 3).permute(0, 3, 1, 2).float() + 0.1 * o["logits"]
         return o
 

@@ -23,10 +23,14 @@ _CPU_SEG = dict(widths=(16, 32, 64, 96), psp_channels=96, psp_bins=(1, 2, 4), up
 # (model.crop_input) and its keypoints are anchored on the coarse pose (model.kp_anchor); frames
 # are rolled about the optical axis (data.inplane_rot_deg); SO3Norm in the spherical head;
 # canonical members of symmetric objects' orbits as targets; 64 objects a step, the graph on 8
-# of them; and an object phase on cached GT crops before the epochs (train.object_steps).
-_RECIPE = dict(data=dict(inplane_rot_deg=180.0), sphere=dict(norm=True),
-               model=dict(crop_input="image", kp_anchor=True, max_train_instances=64, max_graph_instances=8),
-               loss=dict(sym_target="canonical", w_sph=1.0), train=dict(batch_size=16))
+# of them; and an object phase on cached GT crops before the epochs (train.object_steps). The
+# segmentation reads depth too and adds a Dice term (seg.in_depth, loss.seg_dice); the baseline
+# head reads a position-aware map and has a translation loss of its own (model.base_spatial,
+# loss.w_trans).
+_RECIPE = dict(data=dict(inplane_rot_deg=180.0), sphere=dict(norm=True), seg=dict(in_depth=True),
+               model=dict(crop_input="image", kp_anchor=True, max_train_instances=64, max_graph_instances=8,
+                          base_spatial=True),
+               loss=dict(sym_target="canonical", w_sph=1.0, seg_dice=1.0, w_trans=1.0), train=dict(batch_size=16))
 
 
 def _with_recipe(table: dict) -> dict:
@@ -36,8 +40,8 @@ def _with_recipe(table: dict) -> dict:
 PROFILE_TABLE: dict[str, dict[str, dict]] = {
     # mini: tuned for `make demo` on 2 CPU cores (docs/network.md, "Profiles"): thin full- and
     # half-resolution decoder stages (they dominated the step time), a global object descriptor,
-    # lr 4e-3, the recipe with 640 object steps (each with 8 segmentation frames), then 7 epochs
-    # of 20 steps.
+    # lr 4e-3, the recipe with 800 object steps (each with 8 segmentation frames), then 7 epochs
+    # of 24 steps.
     "mini": _with_recipe({
         "data": dict(workers=1),
         "seg": dict(_CPU_SEG, dropout=0.0),
@@ -49,7 +53,7 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
                       vote_seeds=48),
         "model": dict(crop_size=16, chamfer_points=200, loss_points=200, sampler="stratified",
                       global_feature=32, mask_depth_band=1.0),
-        "train": dict(epochs=7, lr=4e-3, warmup_steps=20, val_every=7, object_steps=640, object_seg_frames=8),
+        "train": dict(epochs=7, lr=4e-3, warmup_steps=20, val_every=7, object_steps=800, object_seg_frames=8),
         # L = 6 with SO3Norm and a one-cycle schedule (issue #13: 0.45 -> 0.9 NR/R at L = 4 without)
         "mnist": dict(lmax=6, sphere_epochs=30, flat_epochs=5, n_train=500, n_test=200, s2_channels=8,
                       so3_channels=16, sphere_lr=1e-2, sphere_norm=True, sphere_schedule="onecycle"),

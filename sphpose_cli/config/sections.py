@@ -84,6 +84,10 @@ class SegConfig(Section):
     third upsampling stage) or 2 (ours, for CPU profiles: the third stage is dropped, the heads run
     at 1/2 and the class logits are bilinearly upsampled to full resolution; tap 1 is then the
     ``final`` features at 1/2).
+    in_depth: the encoder also reads the depth image (ours, issue #13; off = the paper's RGB
+    network): two more input channels, depth relative to the image's median valid depth in
+    units of 0.1 m clipped to ±3, and its validity (``segmentation.depth_channels``). Ignored
+    with ``model.use_depth=false``.
     """
 
     SECTION = "seg"
@@ -99,6 +103,7 @@ class SegConfig(Section):
     skip: bool = True
     dropout: float = 0.15
     head_stride: int = 1
+    in_depth: bool = False
 
     def __post_init__(self) -> None:
         check.one_of(self.key("backbone"), self.backbone, ("resnet18",))
@@ -114,6 +119,7 @@ class SegConfig(Section):
         check.flag(self.key("skip"), self.skip)
         check.fraction(self.key("dropout"), self.dropout, open_top=True)
         check.one_of(self.key("head_stride"), self.head_stride, (1, 2))
+        check.flag(self.key("in_depth"), self.in_depth)
 
 
 @dataclass

@@ -74,6 +74,10 @@ class ModelConfig(Section):
         offsets are the graph's residual plus the offsets to ``R_coarse · kp_model + t_coarse``
         (``t_coarse`` from the baseline head, which is then built); the graph learns
         corrections of the coarse pose. Off: the head predicts the keypoints on its own.
+    base_spatial: the baseline head also reads its feature map flattened at 8×8 (ours, issue
+        #13), not only its global mean and max: pooled features cannot say where in the crop the
+        object's centre lies, so the head's (du, dv) stayed at the box centre. Off: the paper's
+        pooled baseline.
     """
 
     SECTION = "model"
@@ -106,6 +110,7 @@ class ModelConfig(Section):
     zoom_size: int = 64
     zoom_widths: tuple[int, int, int] = (16, 48, 64)
     kp_anchor: bool = False
+    base_spatial: bool = False
 
     def __post_init__(self) -> None:
         k = self.key
@@ -113,7 +118,7 @@ class ModelConfig(Section):
                               ("sampler", SAMPLERS), ("crop_input", ("features", "image"))):
             check.one_of(k(name), getattr(self, name), allowed)
         for name in ("use_sphere", "use_depth", "refine", "icp", "oracle_masks", "coarse_feature",
-                     "kp_relative", "t_from_centre", "kp_anchor"):
+                     "kp_relative", "t_from_centre", "kp_anchor", "base_spatial"):
             check.flag(k(name), getattr(self, name))
         check.at_least(k("crop_size"), self.crop_size, 4)
         check.at_least(k("crop_margin"), self.crop_margin, 0, integer=False)
@@ -147,6 +152,12 @@ class LossConfig(Section):
         ``model/symmetry.py``. sym_steps: continuous symmetries discretised to this many angles
         for the orbit (≥ 1). sph_soft_sigma_deg: > 0: CE against a Gaussian (sigma, degrees) over
         the geodesic distance of every cell to the target (orbit: the nearest member); 0: one-hot.
+    seg_dice: weight of a soft Dice loss (1 − Dice, mean over the object classes present in the
+        batch) added to the segmentation CE inside ``w_seg`` (ours, issue #13; 0 = the paper's CE):
+        per-pixel CE lets large background areas outweigh a small object's pixels.
+    w_trans: weight of an L1 loss on the baseline head's translation alone (diameters; ours,
+        issue #13; 0 = off, the paper's): its point loss mixes the translation with a rotation
+        error that stays large for the asymmetric objects, and the keypoints are anchored on it.
     """
 
     SECTION = "loss"
@@ -159,9 +170,11 @@ class LossConfig(Section):
     sym_target: str = "none"
     sym_steps: int = 36
     sph_soft_sigma_deg: float = 0.0
+    seg_dice: float = 0.0
+    w_trans: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("w_seg", "w_sph", "w_cd", "w_kp", "w_param", "sph_soft_sigma_deg"):
+        for name in ("w_seg", "w_sph", "w_cd", "w_kp", "w_param", "sph_soft_sigma_deg", "seg_dice", "w_trans"):
             check.at_least(self.key(name), getattr(self, name), 0, integer=False)
         check.one_of(self.key("sym_target"), self.sym_target, SYM_TARGETS)
         check.at_least(self.key("sym_steps"), self.sym_steps, 1)

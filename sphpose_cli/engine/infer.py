@@ -268,6 +268,9 @@ def infer_frame(run: LoadedRun, rgb_path: Path, K: np.ndarray, out_dir: Path, de
     from sphpose_cli.engine.overlay import draw_overlay
     from sphpose_cli.utils.atomic import staged_into, write_json
 
+    seg = getattr(run.model, "seg", None)
+    if depth_path is None and getattr(getattr(seg, "cfg", None), "in_depth", False):
+        raise InputError(rgb_path, "this run's segmentation reads depth (seg.in_depth): pass --depth")
     rgb = read_rgb(rgb_path)
     H, W = rgb.shape[:2]
     check_frame(rgb_path, (W, H), K, run.meta.image_size)

@@ -31,6 +31,7 @@ from sphpose_cli.geometry.torch_rotations import ray_rotation
 from sphpose_cli.model.crops import mask_boxes
 from sphpose_cli.model.heads import reference_depth
 from sphpose_cli.model.object_losses import object_losses, total_loss
+from sphpose_cli.model.seg_loss import seg_loss
 from sphpose_cli.model.zoom import zoom_inputs
 from sphpose_cli.utils.progress import Progress
 
@@ -176,8 +177,8 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
         if frames is not None:
             batch = next(frames)
             dev = next(model.parameters()).device
-            logits = model.seg(batch["rgb"].to(dev))["logits"]
-            out["loss_seg"] = F.cross_entropy(logits, batch["label"].to(dev))
+            logits = model.seg(batch["rgb"].to(dev), model.seg_depth(batch["depth"].to(dev)))["logits"]
+            out["loss_seg"] = seg_loss(logits, batch["label"].to(dev), cfg.loss.seg_dice)
             out["loss"] = out["loss"] + total_loss({"loss_seg": out["loss_seg"]}, cfg.loss)
         opt.zero_grad(set_to_none=True)
         out["loss"].backward()

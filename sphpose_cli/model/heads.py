@@ -15,14 +15,24 @@ class BaselineHead(nn.Module):
     """Direct pose regression from the pooled crop features (the paper's "baseline").
 
     Output per crop: allocentric 6D rotation and ``(du, dv, dz)``: the projected centre is
-    ``c + (du, dv)·side/2`` and ``z = z_ref · exp(dz)``.
+    ``c + (du, dv)·side/2`` and ``z = z_ref · exp(dz)``. The MLP reads the conv map's global mean
+    and max; with ``spatial`` also the map average-pooled to 8×8 and flattened
+    (``model.base_spatial``), so the output can depend on where in the crop a feature lies.
     """
 
-    def __init__(self, c_in: int, hidden: int):
+    SPATIAL = 8
+
+    def __init__(self, c_in: int, hidden: int, spatial: bool = False):
         super().__init__()
         self.conv = nn.Sequential(nn.Conv2d(c_in, hidden, 3, padding=1), nn.ReLU(inplace=True),
                                   nn.Conv2d(hidden, hidden, 3, stride=2, padding=1), nn.ReLU(inplace=True))
-        self.mlp = nn.Sequential(nn.Linear(2 * hidden, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, 9))
+        self.spatial = None
+        if spatial:
+            self.spatial = nn.Sequential(nn.AdaptiveAvgPool2d(self.SPATIAL), nn.Conv2d(hidden, 16, 1),
+                                         nn.ReLU(inplace=True), nn.Flatten(), nn.Linear(16 * self.SPATIAL ** 2, hidden),
+                                         nn.ReLU(inplace=True))
+        n_in = (3 if spatial else 2) * hidden
+        self.mlp = nn.Sequential(nn.Linear(n_in, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, 9))
         with torch.no_grad():
             self.mlp[-1].weight.mul_(0.01)
             self.mlp[-1].bias.copy_(torch.tensor([1.0, 0, 0, 0, 1.0, 0, 0, 0, 0]))
@@ -30,7 +40,8 @@ class BaselineHead(nn.Module):
     def forward(self, crop: torch.Tensor) -> torch.Tensor:
         """crop (N, C, S, S) → (N, 9)."""
         x = self.conv(crop)
-        return self.mlp(torch.cat([x.mean(dim=(2, 3)), x.amax(dim=(2, 3))], dim=1))
+        parts = [x.mean(dim=(2, 3)), x.amax(dim=(2, 3))] + ([self.spatial(x)] if self.spatial is not None else [])
+        return self.mlp(torch.cat(parts, dim=1))
 
 
 def baseline_pose(params: torch.Tensor, boxes: torch.Tensor, z_ref: torch.Tensor,

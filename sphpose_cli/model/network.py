@@ -31,7 +31,7 @@ graph/baseline direct pose; ``regression=cnn`` → no graph convolution.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
@@ -48,6 +48,7 @@ from sphpose_cli.model.hypotheses import hypothesis_rotations
 from sphpose_cli.model.masks import predicted_masks
 from sphpose_cli.model.meta import DatasetMeta
 from sphpose_cli.model.poses import final_pose
+from sphpose_cli.model.seg_loss import seg_loss
 from sphpose_cli.model.segmentation import SegmentationNet
 from sphpose_cli.model.sphere import build_rotation_head
 from sphpose_cli.model.symmetry import SymmetryGroup, group_members
@@ -83,7 +84,9 @@ class PoseNet(nn.Module):
         super().__init__()
         self.cfg, self.meta = cfg, meta
         m, g = cfg.model, cfg.graph
-        self.seg = SegmentationNet(cfg.seg, meta.num_classes, features=m.crop_input == "features")
+        # seg.in_depth is ignored on the RGB-only path (model.use_depth=false): no depth to read
+        seg_cfg = replace(cfg.seg, in_depth=bool(cfg.seg.in_depth and m.use_depth))
+        self.seg = SegmentationNet(seg_cfg, meta.num_classes, features=m.crop_input == "features")
         self.zoom = ZoomCNN(m.zoom_widths) if m.crop_input == "image" else None
         taps = self.zoom.channels if self.zoom is not None else self.seg.tap_channels
         c_crop = (taps[0] if self.zoom is not None else cfg.seg.feat_channels) + 1
@@ -91,7 +94,7 @@ class PoseNet(nn.Module):
         self.use_graph_stage = m.refine and not (m.regression == "cnn" and m.target == "parameter")
         need_base = (not m.use_sphere) or (not m.refine) or (m.regression == "cnn" and m.target == "parameter") \
             or (m.kp_anchor and self.use_graph_stage)
-        self.baseline = BaselineHead(c_crop, max(32, cfg.seg.feat_channels)) if need_base else None
+        self.baseline = BaselineHead(c_crop, max(32, cfg.seg.feat_channels), m.base_spatial) if need_base else None
         c_sph = (self.rot_head.out_channels if self.rot_head is not None else 0) + (6 if m.coarse_feature else 0)
         self.context = None
         if self.use_graph_stage and m.global_feature > 0:
@@ -250,6 +253,11 @@ class PoseNet(nn.Module):
             parts.append(self.context(g_in, valid)[:, None].expand(-1, uv.shape[1], -1))
         return torch.cat(parts, dim=-1)
 
+    def seg_depth(self, depth: torch.Tensor | None) -> torch.Tensor | None:
+        """What the segmentation CNN reads beside the image: ``depth`` (B, 1, H, W) metres with
+        ``seg.in_depth`` (and depth used), else None (the paper's RGB network)."""
+        return depth if self.seg.cfg.in_depth else None
+
     # ------------------------------------------------------------------ training
     def forward(self, batch: dict) -> dict:
         """Training losses for a batch in the loader's format (docs/network.md, "Batch").
@@ -262,8 +270,9 @@ class PoseNet(nn.Module):
         n_seg = cfg.train.seg_frames if self.zoom is not None and cfg.train.seg_frames else rgb.shape[0]
         # with zoom-in crops the object stage needs no segmentation output: the CNN runs on the
         # first train.seg_frames frames only (their class maps are the segmentation loss)
-        seg_out = self.seg(rgb[:n_seg])
-        loss_seg = F.cross_entropy(seg_out["logits"], batch["label"][:n_seg].to(rgb.device))
+        depth_in = batch.get("depth")
+        seg_out = self.seg(rgb[:n_seg], self.seg_depth(None if depth_in is None else depth_in[:n_seg].to(rgb.device)))
+        loss_seg = seg_loss(seg_out["logits"], batch["label"][:n_seg].to(rgb.device), w.seg_dice)
         zero = seg_out["logits"].sum() * 0.0
         objs = [dict(b=b, cls=int(inst["cls"]), obj_id=int(inst["obj_id"]), mask=_np_mask(inst["mask"]),
                      R=inst["R_m2c"], t=inst["t_m2c"])
@@ -313,7 +322,7 @@ class PoseNet(nn.Module):
     def _predict(self, rgb, depth, K, gt_instances):
         cfg, m = self.cfg, self.cfg.model
         t0 = time.perf_counter()
-        seg_out = self.seg(rgb)
+        seg_out = self.seg(rgb, self.seg_depth(depth))
         if m.oracle_masks and gt_instances is not None:
             per_img = [[(int(d["cls"]), _np_mask(d["mask"]), 1.0) for d in lst if _np_mask(d["mask"]).any()]
                        for lst in gt_instances]

@@ -30,7 +30,9 @@ def object_losses(net, out: dict, objs: list[dict], rng) -> dict:
     """Per-object losses. ``loss.sym_target`` ``canonical``/``orbit``: the rotation CE and the
     keypoint targets use the canonical member ``(R_c, t_c)`` of the GT pose's symmetry orbit
     (``model/symmetry.py``), ``orbit`` the CE over all of its cells; the Chamfer and
-    parameter losses keep the GT pose (both are symmetric in the object's surface / ADD-S)."""
+    parameter losses keep the GT pose (both are symmetric in the object's surface / ADD-S).
+    With ``loss.w_trans`` > 0 and a baseline head, ``loss_trans`` is the L1 error of its
+    translation, (|dx| + |dy| + |dz|) / diameter, averaged over the objects."""
     m, w = net.cfg.model, net.cfg.loss
     dev, dt = out["boxes"].device, out["boxes"].dtype
     R_gt = torch.stack([torch.as_tensor(o["R"]) for o in objs]).to(dev, dt)
@@ -50,6 +52,8 @@ def object_losses(net, out: dict, objs: list[dict], rng) -> dict:
     params = []
     if net.baseline is not None:
         params.append(pose_point_loss(out["base_R"], out["base_t"], R_gt, t_gt, pts, sym, diam))
+        if w.w_trans > 0:   # the baseline's translation on its own: L1 of the centre, diameters
+            res["loss_trans"] = ((out["base_t"] - t_gt).abs().sum(-1) / diam).mean()
     if "heads" in out:
         # the graph stage ran on the first n objects (model.max_graph_instances)
         h, n = out["heads"], len(out["graphs"])

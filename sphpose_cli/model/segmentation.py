@@ -63,10 +63,10 @@ class ResNetEncoder(nn.Module):
     ``layer2`` (B, w1, H/8, W/8), ``layer4`` (B, w3, H/8, W/8) (sizes rounded up).
     """
 
-    def __init__(self, widths: tuple[int, int, int, int], dilated: bool = True):
+    def __init__(self, widths: tuple[int, int, int, int], dilated: bool = True, in_channels: int = 3):
         super().__init__()
         w0, w1, w2, w3 = widths
-        self.conv1 = nn.Conv2d(3, w0, 7, 2, 3, bias=False)
+        self.conv1 = nn.Conv2d(in_channels, w0, 7, 2, 3, bias=False)
         self.bn1 = nn.BatchNorm2d(w0)
         self.relu = nn.ReLU(inplace=True)
         self.maxpool = nn.MaxPool2d(3, 2, 1)
@@ -128,7 +128,8 @@ class SegmentationNet(nn.Module):
             zoom-in crops of the image, ``model.crop_input=image``: ``feat`` is then None and
             ``taps`` empty, and the network only segments).
 
-    forward(rgb (B, 3, H, W) float in [0, 1]) → dict:
+    forward(rgb (B, 3, H, W) float in [0, 1], depth (B, 1, H, W) metres, only with
+    ``cfg.in_depth``) → dict:
         ``logits`` (B, N+1, H, W); ``feat`` (B, feat_channels, H/h, W/h) with h = ``head_stride``,
         the ``final`` features; ``taps`` list of (B, C_s, ⌈H/s⌉, ⌈W/s⌉) for s in ``cfg.taps``
         (8: PSP output, 4, 2: the upsampling stages, 1: ``feat``, at 1/h); ``tap_channels`` is the
@@ -142,7 +143,7 @@ class SegmentationNet(nn.Module):
             raise SphposeError(f"seg.backbone must be 'resnet18', got {cfg.backbone!r}")
         self.cfg = cfg
         w = tuple(cfg.widths)
-        self.encoder = ResNetEncoder(w, cfg.dilated)
+        self.encoder = ResNetEncoder(w, cfg.dilated, 5 if cfg.in_depth else 3)
         self.psp = PSPModule(w[3], cfg.psp_channels, tuple(cfg.psp_bins))
         u1, u2, u3 = cfg.up_channels
         self.up1 = UpStage(cfg.psp_channels, u1, w[0] if cfg.skip else 0)   # → 1/4
@@ -162,11 +163,17 @@ class SegmentationNet(nn.Module):
         self.register_buffer("mean", torch.tensor(_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(_STD).view(1, 3, 1, 1), persistent=False)
 
-    def forward(self, rgb: torch.Tensor) -> dict:
+    def forward(self, rgb: torch.Tensor, depth: torch.Tensor | None = None) -> dict:
         if rgb.dim() != 4 or rgb.shape[1] != 3:
             raise SphposeError(f"rgb must be (B, 3, H, W), got {tuple(rgb.shape)}")
         H, W = rgb.shape[-2:]
-        enc = self.encoder((rgb - self.mean) / self.std)
+        x = (rgb - self.mean) / self.std
+        if self.cfg.in_depth:
+            if depth is None or tuple(depth.shape) != (rgb.shape[0], 1, H, W):
+                raise SphposeError(f"seg.in_depth needs depth (B, 1, H, W) beside rgb {tuple(rgb.shape)}, got "
+                                   f"{None if depth is None else tuple(depth.shape)}")
+            x = torch.cat([x, depth_channels(depth)], dim=1)
+        enc = self.encoder(x)
         p8 = self.drop(self.psp(enc["layer4"]))
         skip = self.cfg.skip
         p4 = self.drop(self.up1(p8, enc["layer1"].shape[-2:], enc["layer1"] if skip else None))
@@ -179,6 +186,30 @@ class SegmentationNet(nn.Module):
         maps = {8: p8, 4: p4, 2: p2, 1: feat}
         return {"logits": logits, "feat": feat, "taps": [maps[s] for s in self.cfg.taps] if feat is not None else [],
                 "tap_channels": list(self.tap_channels)}
+
+
+#: depth channels of ``seg.in_depth``: relative depth in units of this many metres, clipped to ±DEPTH_CLIP
+DEPTH_UNIT_M = 0.1
+DEPTH_CLIP = 3.0
+
+
+def depth_channels(depth: torch.Tensor) -> torch.Tensor:
+    """The two depth input channels of ``seg.in_depth``.
+
+    Args:
+        depth: (B, 1, H, W) float, metres, 0 = invalid.
+    Returns:
+        (B, 2, H, W) float32: (depth − the image's median valid depth) / ``DEPTH_UNIT_M`` clipped
+        to ±``DEPTH_CLIP`` (0 where invalid), and validity (1 valid, 0 not). An image without valid
+        depth gives zeros in both.
+    """
+    valid = depth > 0
+    B = depth.shape[0]
+    flat = torch.where(valid, depth, torch.full_like(depth, float("nan"))).reshape(B, -1)
+    med = torch.nanmedian(flat, dim=1).values.nan_to_num(0.0).view(B, 1, 1, 1)
+    rel = ((depth - med) / DEPTH_UNIT_M).clamp(-DEPTH_CLIP, DEPTH_CLIP)
+    v = valid.to(depth.dtype)
+    return torch.cat([rel * v, v], dim=1).float()
 
 
 def load_backbone_weights(model: nn.Module, path: str | Path) -> list[str]:
@@ -226,6 +257,10 @@ def load_backbone_weights(model: nn.Module, path: str | Path) -> list[str]:
         raise InputError(path, f"missing {len(missing)} encoder keys, e.g. {missing[0]}")
     for k in own:
         clean.setdefault(k, own[k])
+    w1, own1 = clean["conv1.weight"], own["conv1.weight"]
+    if w1.dim() == 4 and w1.shape[1] == 3 and own1.shape[1] > 3 and w1.shape[0] == own1.shape[0]:
+        # seg.in_depth: RGB filters from the file, the depth channels' filters start at zero
+        clean["conv1.weight"] = torch.cat([w1, torch.zeros_like(own1[:, 3:])], dim=1)
     for k, v in own.items():
         if tuple(clean[k].shape) != tuple(v.shape):
             raise InputError(path, f"{k}: shape {tuple(clean[k].shape)} does not fit the encoder's "

@@ -20,11 +20,14 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: config_hash of each profile today: ablation caches and run keys depend on it. The values before
 #: the refactor (GOLDEN["config_hash"]) differ because LEGACY_KEYS are no longer in the tree and
 #: NEW_FIELDS are (before NEW_FIELDS: mini 67d437c747dd, small fc820932a9b7, paper 32ae991e27c6),
-#: and the CPU profiles carry issue #13's recipe (PROFILE_CHANGES).
-HASHES = {"mini": "9a29529c11a1", "small": "ff7373bab024", "paper": "841f9b5779c3"}
+#: and the CPU profiles carry issue #13's recipe (PROFILE_CHANGES). Before the RGB-D segmentation,
+#: Dice, translation-loss and position-aware baseline fields: mini 9a29529c11a1, small ff7373bab024,
+#: paper 841f9b5779c3.
+HASHES = {"mini": "756774e7bc77", "small": "39f61cf70a29", "paper": "66b6ba767d2e"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
-#: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc)
-OLD_HASHES = {"mini": "b3191d20d8c4", "small": "d23743136127", "paper": "841f9b5779c3"}
+#: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
+#: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3)
+OLD_HASHES = {"mini": "a4cd3898f1ed", "small": "7f5fda4fd1a6", "paper": "66b6ba767d2e"}
 
 
 #: the CPU profiles' training recipe (issue #13): zoom-in crops of the image through an object CNN,
@@ -32,8 +35,9 @@ OLD_HASHES = {"mini": "b3191d20d8c4", "small": "d23743136127", "paper": "841f9b5
 #: head, canonical symmetric targets, and an object phase on cached crops before the epochs
 _RECIPE = {"data.inplane_rot_deg": 180.0, "sphere.norm": True, "model.crop_input": "image", "model.kp_anchor": True,
            "loss.sym_target": "canonical", "loss.w_sph": 1.0, "model.max_train_instances": 64,
-           "model.max_graph_instances": 8, "train.batch_size": 16}
-MINI_RECIPE = {**_RECIPE, "train.object_steps": 640, "train.object_seg_frames": 8, "train.epochs": 7,
+           "model.max_graph_instances": 8, "train.batch_size": 16,
+           "seg.in_depth": True, "loss.seg_dice": 1.0, "model.base_spatial": True, "loss.w_trans": 1.0}
+MINI_RECIPE = {**_RECIPE, "train.object_steps": 800, "train.object_seg_frames": 8, "train.epochs": 7,
                "train.val_every": 7}
 SMALL_RECIPE = {**_RECIPE, "train.object_steps": 4000}
 #: fields added since the golden, with their default in every profile (issue #13: hypotheses
@@ -46,7 +50,10 @@ NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.h
               "data.inplane_rot_deg": 0.0, "sphere.norm": False, "model.crop_input": "features",
               "model.zoom_size": 64, "model.zoom_widths": [16, 48, 64], "model.kp_anchor": False,
               "model.max_graph_instances": 0, "train.seg_frames": 0, "train.object_steps": 0,
-              "train.object_seg_frames": 0}
+              "train.object_seg_frames": 0,
+              # segmentation from RGB-D with a Dice term, a translation loss (issue #13)
+              "seg.in_depth": False, "loss.seg_dice": 0.0, "loss.w_trans": 0.0,
+              "model.base_spatial": False}
 #: deliberate changes of the CPU profiles since the golden (issue #13: the training recipe that
 #: learns poses in the demo's budget; docs/network.md, "What our own choices bought")
 PROFILE_CHANGES = {"mini": MINI_RECIPE, "small": SMALL_RECIPE, "paper": {}}

@@ -115,8 +115,8 @@ def test_predicted_masks_path_runs(tiny):
         net.seg.final_seg.bias.zero_()
     orig = net.seg.forward
 
-    def fake(rgb):
-        out = orig(rgb)
+    def fake(rgb, depth=None):
+        out = orig(rgb, depth)
         out["logits"] = 10.0 * torch.nn.functional.one_hot(batch["label"], 3).permute(0, 3, 1, 2).float()
         return out
 

@@ -97,3 +97,38 @@ def test_backbone_weights_errors(tmp_path):
     (tmp_path / "junk.pth").write_bytes(b"not a torch file")
     with pytest.raises(InputError, match="cannot read"):
         load_backbone_weights(net, tmp_path / "junk.pth")
+
+
+def test_depth_channels_hand_values():
+    from sphpose_cli.model.segmentation import depth_channels
+
+    d = torch.tensor([[0.0, 1.0, 1.1], [1.2, 2.5, 0.9]]).view(1, 1, 2, 3)  # median of valid: 1.1
+    ch = depth_channels(d)
+    assert ch.shape == (1, 2, 2, 3)
+    rel = torch.tensor([[0.0, -1.0, 0.0], [1.0, 3.0, -2.0]])  # (d - 1.1) / 0.1, clipped to ±3, 0 invalid
+    assert torch.allclose(ch[0, 0], rel, atol=1e-5)
+    assert torch.equal(ch[0, 1], torch.tensor([[0.0, 1, 1], [1, 1, 1]]))
+    assert torch.equal(depth_channels(torch.zeros(2, 1, 4, 4)), torch.zeros(2, 2, 4, 4))
+
+
+def test_in_depth_encoder_reads_depth():
+    cfg = SegConfig(widths=(8, 8, 16, 16), psp_channels=16, psp_bins=(1, 2), up_channels=(12, 10, 6),
+                    feat_channels=5, taps=(8,), in_depth=True)
+    net = SegmentationNet(cfg, num_classes=3).eval()
+    assert net.encoder.conv1.in_channels == 5
+    rgb = torch.rand(2, 3, 32, 40)
+    d1 = 0.8 + 0.05 * torch.rand(2, 1, 32, 40)
+    a = net(rgb, d1)["logits"]
+    b = net(rgb, d1.flip(-1))["logits"]
+    assert a.shape == (2, 3, 32, 40) and not torch.allclose(a, b)  # the depth reaches the logits
+    with pytest.raises(Exception, match="in_depth needs depth"):
+        net(rgb)
+
+
+def test_in_depth_backbone_weights_pad_depth_filters_with_zeros(tmp_path):
+    sd = torchvision_resnet18_state_dict(torch.Generator().manual_seed(0))
+    torch.save(sd, tmp_path / "r18.pth")
+    net = SegmentationNet(SegConfig(in_depth=True), num_classes=3)
+    load_backbone_weights(net, tmp_path / "r18.pth")
+    w = net.encoder.conv1.weight
+    assert torch.equal(w[:, :3], sd["conv1.weight"]) and torch.equal(w[:, 3:], torch.zeros_like(w[:, 3:]))

@@ -105,3 +105,62 @@ def test_anchored_keypoints_with_zero_residual_give_the_coarse_pose(tiny):
                             net.meta.model_points[net.meta.obj_of(o["cls"])], cfg)
         np.testing.assert_allclose(R, out["R_coarse"][i].double().numpy(), atol=1e-4)
         np.testing.assert_allclose(t, out["base_t"][i].double().numpy(), atol=1e-5)
+
+
+def test_translation_loss_is_the_baselines_centre_l1_in_diameters(tiny):
+    """``loss.w_trans`` > 0 adds ``loss_trans`` = mean (|dx| + |dy| + |dz|) / diameter of the
+    baseline head's translation; at 0 the term is absent (the paper's losses)."""
+    from sphpose_cli.model.object_losses import object_losses
+
+    torch.manual_seed(0)
+    batch = tiny.batch()
+    objs = [dict(b=b, cls=int(i["cls"]), obj_id=int(i["obj_id"]), mask=_np_mask(i["mask"]), R=i["R_m2c"], t=i["t_m2c"])
+            for b, lst in enumerate(batch["instances"]) for i in lst]
+    for w, present in ((0.0, False), (0.5, True)):
+        net = build_model(tiny.config(*ZOOM, "model.kp_anchor=true", f"loss.w_trans={w}"), tiny.meta())
+        out = net._objects(net.seg(batch["rgb"]), objs, batch["K"], batch["depth"][:, 0].numpy(),
+                           np.random.default_rng(0), rgb=batch["rgb"])
+        res = object_losses(net, out, objs, np.random.default_rng(0))
+        assert ("loss_trans" in res) is present
+    t_gt = torch.stack([o["t"] for o in objs]).double()
+    diam = net.diam[out["cls"] - 1].double()
+    expect = ((out["base_t"].double() - t_gt).abs().sum(-1) / diam).mean()
+    torch.testing.assert_close(res["loss_trans"].double(), expect, rtol=1e-5, atol=1e-7)
+    full = net(batch)
+    assert "loss_trans" in full and torch.isfinite(full["loss"])
+
+
+def test_segmentation_reading_depth_with_dice_trains_and_predicts(tiny):
+    """``seg.in_depth`` + ``loss.seg_dice``: the training loss back-propagates into the depth
+    filters of the encoder, and inference runs on the same inputs."""
+    torch.manual_seed(0)
+    net = build_model(tiny.config(*ZOOM, "seg.in_depth=true", "loss.seg_dice=1"), tiny.meta())
+    assert net.seg.encoder.conv1.in_channels == 5
+    batch = tiny.batch()
+    out = net(batch)
+    out["loss"].backward()
+    g = net.seg.encoder.conv1.weight.grad
+    assert g is not None and float(g[:, 3:].abs().sum()) > 0
+    dets = net.predict(batch["rgb"], batch["depth"], batch["K"])
+    assert len(dets) == batch["rgb"].shape[0]
+    rgb_only = build_model(tiny.config(*ZOOM, "seg.in_depth=true", "model.use_depth=false"), tiny.meta())
+    assert rgb_only.seg.encoder.conv1.in_channels == 3 and rgb_only.seg_depth(batch["depth"]) is None
+
+
+def test_spatial_baseline_head_sees_where_the_object_lies():
+    """Pooled features are blind to position: a blob shifted inside the crop gives the same
+    pooled output (up to border effects), while ``model.base_spatial`` makes (du, dv) depend on it."""
+    from sphpose_cli.model.heads import BaselineHead
+
+    torch.manual_seed(0)
+    x = torch.zeros(2, 4, 16, 16)
+    x[0, :, 4:8, 4:8] = 1.0
+    x[1, :, 8:12, 8:12] = 1.0                      # the same blob, 4 pixels right and down
+    pooled, spatial = BaselineHead(4, 32), BaselineHead(4, 32, spatial=True)
+    for head in (pooled, spatial):
+        torch.nn.init.normal_(head.mlp[-1].weight)
+    with torch.no_grad():
+        a, b = pooled(x), spatial(x)
+    assert torch.allclose(a[0], a[1], atol=1e-5)
+    assert not torch.allclose(b[0, 6:8], b[1, 6:8], atol=1e-3)
+    assert b.shape == (2, 9)
