@@ -10,7 +10,8 @@ how much of the pose branches' accuracy survives predicted masks.
 
 Arguments: config overrides (``key=value`` on top of the mini profile) and ``lab.secs`` (time
 budget), ``lab.bs`` (frames a step, 8), ``lab.lr`` (AdamW, cosine over ``lab.secs``),
-``lab.every`` (seconds between evaluations, 60). Needs ``datasets/synthetic-mini``.
+``lab.every`` (seconds between evaluations, 60). ``lab.run=RUN``: no training, the segmentation
+of a trained run folder evaluated once (the same numbers). Needs ``datasets/synthetic-mini``.
 """
 import math, sys, time
 import numpy as np, torch
@@ -27,11 +28,16 @@ ov = [a for a in sys.argv[1:] if "=" in a and not a.startswith("lab.")]
 lab = dict(a[4:].split("=") for a in sys.argv[1:] if a.startswith("lab."))
 secs, bs = float(lab.get("secs", 240)), int(lab.get("bs", 8))
 lr, every = float(lab.get("lr", 4e-3)), float(lab.get("every", 60))
-cfg = load_config("mini", overrides=["train.object_steps=0"] + ov)
 ds = BopDataset("datasets/synthetic-mini")
-meta = DatasetMeta.from_dataset(ds)
-torch.manual_seed(0)
-net = build_model(cfg, meta)
+if "run" in lab:
+    from sphpose_cli.engine.infer import load_run
+    loaded = load_run(lab["run"])
+    cfg, meta, net = loaded.cfg, loaded.meta, loaded.model
+else:
+    cfg = load_config("mini", overrides=["train.object_steps=0"] + ov)
+    meta = DatasetMeta.from_dataset(ds)
+    torch.manual_seed(0)
+    net = build_model(cfg, meta)
 seg = net.seg
 train_set = PoseDataset(ds, ds.split_role("train"), meta, cfg, train=True)
 test = PoseDataset(ds, ds.split_role("test"), meta, cfg, train=False)
@@ -46,7 +52,7 @@ def evaluate():
         for s in range(0, len(test_items), 16):
             chunk = test_items[s:s + 16]
             x = torch.stack([it["rgb"] for it in chunk])
-            d = torch.stack([it["depth"] for it in chunk]) if cfg.seg.in_depth else None
+            d = torch.stack([it["depth"] for it in chunk]) if seg.cfg.in_depth else None
             logits = seg(x, d)["logits"]
             lab_ = logits.argmax(1).numpy()
             for b, it in enumerate(chunk):
@@ -62,6 +68,16 @@ def evaluate():
     return inter / np.maximum(union, 1), [float(np.median(v)) if v else float("nan") for v in ious], ious
 
 
+def report(prefix, pix, inst, all_ious):
+    allv = np.concatenate([v for v in all_ious[1:] if v])
+    print(prefix + "  pixIoU " + " ".join(f"{v:.2f}" for v in pix) + "  instIoU med "
+          + " ".join(f"{v:.2f}" for v in inst[1:]) + f"  all med {np.median(allv):.2f} <0.5 {np.mean(allv < 0.5):.2f}",
+          flush=True)
+
+
+if "run" in lab:
+    report(f"run {lab['run']}", *evaluate())
+    sys.exit(0)
 t0, step, next_eval, epoch = time.time(), 0, every, 0
 print(f"{len(train_set)} train frames, {len(test_items)} test frames; args {sys.argv[1:]}", flush=True)
 done = False
@@ -71,15 +87,11 @@ while not done:
         el = time.time() - t0
         for g in opt.param_groups:
             g["lr"] = lr * 0.5 * (1 + math.cos(math.pi * min(el / secs, 1.0)))
-        d = batch["depth"] if cfg.seg.in_depth else None
+        d = batch["depth"] if seg.cfg.in_depth else None
         loss = seg_loss(seg(batch["rgb"], d)["logits"], batch["label"], cfg.loss.seg_dice)
         opt.zero_grad(set_to_none=True); loss.backward(); opt.step(); step += 1
         if el >= next_eval or el >= secs:
-            pix, inst, all_ious = evaluate()
-            allv = np.concatenate([v for v in all_ious[1:] if v])
-            print(f"{el:5.0f}s step {step:5d} loss {float(loss.detach()):.3f}  pixIoU " + " ".join(f"{v:.2f}" for v in pix)
-                  + "  instIoU med " + " ".join(f"{v:.2f}" for v in inst[1:])
-                  + f"  all med {np.median(allv):.2f} <0.5 {np.mean(allv < 0.5):.2f}", flush=True)
+            report(f"{el:5.0f}s step {step:5d} loss {float(loss.detach()):.3f}", *evaluate())
             next_eval += every
             if el >= secs:
                 done = True

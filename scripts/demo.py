@@ -92,6 +92,17 @@ def _all_row(table: Path) -> tuple[str, str] | None:
     return None
 
 
+def copy_learning_curve() -> None:
+    """The run's ``learning_curve.csv/.png`` into ``results/demo/`` (via a temp file and a rename)."""
+    RES.mkdir(parents=True, exist_ok=True)
+    for name in ("learning_curve.csv", "learning_curve.png"):
+        src = RUN / name
+        if src.is_file():
+            tmp = RES / (name + ".tmp")
+            shutil.copyfile(src, tmp)
+            tmp.replace(RES / name)
+
+
 def steps():
     def prepare():
         if (DATA / "dataset.json").is_file():
@@ -100,9 +111,11 @@ def steps():
 
     def train():
         if training_done():
+            copy_learning_curve()
             return f"skipped ({RUN.relative_to(ROOT)} is trained)"
         sh(["train", "--data", DATA, "--out", RUN, "--profile", "mini", "--resume"]
            + (["--epochs", QUICK_EPOCHS] if QUICK_EPOCHS else []))
+        copy_learning_curve()
 
     def infer():
         ck = RUN / "checkpoints" / "best.pt"

@@ -4,8 +4,10 @@ keypoints anchored on the coarse pose (``model.kp_anchor``)."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
+from sphpose_cli.experiments.ablation.suites import VARIANTS, variant_overrides
 from sphpose_cli.model.crops import crop_maps, mask_boxes
 from sphpose_cli.model.graph.sampling import sample_feature_maps
 from sphpose_cli.model.network import _np_mask, build_model
@@ -164,3 +166,36 @@ def test_spatial_baseline_head_sees_where_the_object_lies():
     assert torch.allclose(a[0], a[1], atol=1e-5)
     assert not torch.allclose(b[0, 6:8], b[1, 6:8], atol=1e-3)
     assert b.shape == (2, 9)
+
+
+def _recipe_config(tiny, *extra):
+    """The tiny sizes with the mini profile's training recipe kept (TINY without its resets)."""
+    from sphpose_cli.config import load_config
+
+    from tests.model.conftest import TINY
+    sizes = TINY[:TINY.index("model.crop_input=features")]
+    return load_config("mini", overrides=sizes + ["model.zoom_size=16", "model.zoom_widths=4,6,8"] + list(extra))
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_every_ablation_variant_trains_on_the_recipe(tiny, variant):
+    """Each ablation row (``experiments/ablation/suites.py``) on the mini recipe: the network's
+    losses and the object phase's back-propagate, and inference runs."""
+    from sphpose_cli.engine.object_phase import build_crop_cache, object_phase_losses
+
+    train, _ = variant_overrides(variant)
+    torch.manual_seed(0)
+    cfg = _recipe_config(tiny, *train)
+    net = build_model(cfg, tiny.meta())
+    batch = tiny.batch()
+    out = net(batch)
+    out["loss"].backward()
+    assert torch.isfinite(out["loss"])
+    frames = [{"rgb": batch["rgb"][i], "depth": batch["depth"][i], "K": batch["K"][i],
+               "instances": batch["instances"][i]} for i in range(batch["rgb"].shape[0])]
+    cache = build_crop_cache(net, frames)
+    res = object_phase_losses(net, cache, torch.arange(len(cache)), torch.zeros(len(cache)))
+    res["loss"].backward()
+    assert torch.isfinite(res["loss"])
+    dets = net.predict(batch["rgb"], batch["depth"] if cfg.model.use_depth else None, batch["K"])
+    assert len(dets) == batch["rgb"].shape[0]
