@@ -52,8 +52,7 @@ def evaluate():
         for s in range(0, len(test_items), 16):
             chunk = test_items[s:s + 16]
             x = torch.stack([it["rgb"] for it in chunk])
-            d = torch.stack([it["depth"] for it in chunk]) if seg.cfg.in_depth else None
-            logits = seg(x, d)["logits"]
+            logits = net.segment(x, torch.stack([it["depth"] for it in chunk]))["logits"]
             lab_ = logits.argmax(1).numpy()
             for b, it in enumerate(chunk):
                 gt = it["label"].numpy()
@@ -87,8 +86,7 @@ while not done:
         el = time.time() - t0
         for g in opt.param_groups:
             g["lr"] = lr * 0.5 * (1 + math.cos(math.pi * min(el / secs, 1.0)))
-        d = batch["depth"] if seg.cfg.in_depth else None
-        loss = seg_loss(seg(batch["rgb"], d)["logits"], batch["label"], cfg.loss.seg_dice)
+        loss = seg_loss(net.segment(batch["rgb"], batch["depth"])["logits"], batch["label"], cfg.loss.seg_dice)
         opt.zero_grad(set_to_none=True); loss.backward(); opt.step(); step += 1
         if el >= next_eval or el >= secs:
             report(f"{el:5.0f}s step {step:5d} loss {float(loss.detach()):.3f}", *evaluate())

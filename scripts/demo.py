@@ -93,14 +93,12 @@ def _all_row(table: Path) -> tuple[str, str] | None:
 
 
 def copy_learning_curve() -> None:
-    """The run's ``learning_curve.csv/.png`` into ``results/demo/`` (via a temp file and a rename)."""
-    RES.mkdir(parents=True, exist_ok=True)
+    """The run's ``learning_curve.csv/.png`` into ``results/demo/`` (written atomically)."""
+    from sphpose_cli.utils.atomic import write_bytes
+
     for name in ("learning_curve.csv", "learning_curve.png"):
-        src = RUN / name
-        if src.is_file():
-            tmp = RES / (name + ".tmp")
-            shutil.copyfile(src, tmp)
-            tmp.replace(RES / name)
+        if (RUN / name).is_file():
+            write_bytes(RES / name, (RUN / name).read_bytes())
 
 
 def steps():

@@ -177,7 +177,7 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
         if frames is not None:
             batch = next(frames)
             dev = next(model.parameters()).device
-            logits = model.seg(batch["rgb"].to(dev), model.seg_depth(batch["depth"].to(dev)))["logits"]
+            logits = model.segment(batch["rgb"].to(dev), batch["depth"].to(dev))["logits"]
             out["loss_seg"] = seg_loss(logits, batch["label"].to(dev), cfg.loss.seg_dice)
             out["loss"] = out["loss"] + total_loss({"loss_seg": out["loss_seg"]}, cfg.loss)
         opt.zero_grad(set_to_none=True)

@@ -253,10 +253,10 @@ class PoseNet(nn.Module):
             parts.append(self.context(g_in, valid)[:, None].expand(-1, uv.shape[1], -1))
         return torch.cat(parts, dim=-1)
 
-    def seg_depth(self, depth: torch.Tensor | None) -> torch.Tensor | None:
-        """What the segmentation CNN reads beside the image: ``depth`` (B, 1, H, W) metres with
-        ``seg.in_depth`` (and depth used), else None (the paper's RGB network)."""
-        return depth if self.seg.cfg.in_depth else None
+    def segment(self, rgb: torch.Tensor, depth: torch.Tensor | None) -> dict:
+        """The segmentation CNN's outputs for ``rgb`` (B, 3, H, W); it reads ``depth`` (B, 1, H, W)
+        metres only with ``seg.in_depth`` (and depth used), else the image alone (the paper's)."""
+        return self.seg(rgb, depth if self.seg.cfg.in_depth else None)
 
     # ------------------------------------------------------------------ training
     def forward(self, batch: dict) -> dict:
@@ -271,7 +271,7 @@ class PoseNet(nn.Module):
         # with zoom-in crops the object stage needs no segmentation output: the CNN runs on the
         # first train.seg_frames frames only (their class maps are the segmentation loss)
         depth_in = batch.get("depth")
-        seg_out = self.seg(rgb[:n_seg], self.seg_depth(None if depth_in is None else depth_in[:n_seg].to(rgb.device)))
+        seg_out = self.segment(rgb[:n_seg], None if depth_in is None else depth_in[:n_seg].to(rgb.device))
         loss_seg = seg_loss(seg_out["logits"], batch["label"][:n_seg].to(rgb.device), w.seg_dice)
         zero = seg_out["logits"].sum() * 0.0
         objs = [dict(b=b, cls=int(inst["cls"]), obj_id=int(inst["obj_id"]), mask=_np_mask(inst["mask"]),
@@ -322,7 +322,7 @@ class PoseNet(nn.Module):
     def _predict(self, rgb, depth, K, gt_instances):
         cfg, m = self.cfg, self.cfg.model
         t0 = time.perf_counter()
-        seg_out = self.seg(rgb, self.seg_depth(depth))
+        seg_out = self.segment(rgb, depth)
         if m.oracle_masks and gt_instances is not None:
             per_img = [[(int(d["cls"]), _np_mask(d["mask"]), 1.0) for d in lst if _np_mask(d["mask"]).any()]
                        for lst in gt_instances]

@@ -146,7 +146,8 @@ def test_segmentation_reading_depth_with_dice_trains_and_predicts(tiny):
     dets = net.predict(batch["rgb"], batch["depth"], batch["K"])
     assert len(dets) == batch["rgb"].shape[0]
     rgb_only = build_model(tiny.config(*ZOOM, "seg.in_depth=true", "model.use_depth=false"), tiny.meta())
-    assert rgb_only.seg.encoder.conv1.in_channels == 3 and rgb_only.seg_depth(batch["depth"]) is None
+    assert rgb_only.seg.encoder.conv1.in_channels == 3
+    assert rgb_only.segment(batch["rgb"], batch["depth"])["logits"].shape[1] == tiny.meta().num_classes
 
 
 def test_spatial_baseline_head_sees_where_the_object_lies():
