@@ -4,7 +4,8 @@ For a trained run: each split's instances are cropped with their GT masks as in 
 (``build_crop_cache``), the head's translation decoded (``baseline_pose``), and the mean L1 error
 per camera axis (x, y, z, in object diameters) and the median |t − t_gt| (cm) printed — for the
 head (``net``) and for a head that outputs zero (``zero``: box centre, median depth), the floor
-the head has to beat.
+the head has to beat; with ``model.centre_field`` also the field's median vote (``field``; its
+``t_m2c`` under the coarse rotation, so the model centre's offset enters through ``R_coarse``).
 
 With ``fit=SECS`` it then trains the object CNN and the baseline head on the translation L1 alone
 (unrolled training crops, 64 a step, Adam ``lr=``, default 1e-3) for SECS seconds, printing both
@@ -23,6 +24,7 @@ from sphpose_cli.data.bop import BopDataset
 from sphpose_cli.data.loader import PoseDataset
 from sphpose_cli.engine.infer import load_run
 from sphpose_cli.engine.object_phase import build_crop_cache
+from sphpose_cli.model.centre_field import field_outputs
 from sphpose_cli.model.heads import baseline_pose
 
 torch.set_num_threads(2)
@@ -41,6 +43,17 @@ def head_t(c, grad=False):
         return net.coarse_stage(net.zoom_stage(c.x)[1], c.boxes, c.K, c.cls, c.z_ref)["base_t"]
 
 
+def field_t(c):
+    """The centre field's translation (``model.centre_field``), or None without one."""
+    if net.field is None:
+        return None
+    with torch.no_grad():
+        taps, crop = net.zoom_stage(c.x)
+        out = net.coarse_stage(crop, c.boxes, c.K, c.cls, c.z_ref)
+        return field_outputs(net.field, taps[0], c.x, c.boxes, c.K, c.z_ref, net.diam[c.cls - 1], out["R_ray"],
+                             out["R_coarse"], net.kp_model[c.cls - 1, -1], out["base_t"])["field_t"]
+
+
 def axis_errors(c, t) -> list[float]:
     return ((t - c.t).abs() / net.diam[c.cls - 1][:, None]).mean(0).tolist()
 
@@ -50,7 +63,9 @@ for split, c in caches.items():
     zero = torch.zeros(len(c), 9)
     zero[:, 0] = zero[:, 4] = 1.0
     _, t_zero = baseline_pose(zero, c.boxes, c.z_ref, c.K)
-    for name, t in (("zero", t_zero), ("net", head_t(c))):
+    for name, t in (("zero", t_zero), ("net", head_t(c)), ("field", field_t(c))):
+        if t is None:
+            continue
         e = axis_errors(c, t)
         med = float((t - c.t).norm(dim=1).median()) * 100
         print(f"{split:5s} {name:4s} L1 x {e[0]:.3f} y {e[1]:.3f} z {e[2]:.3f} diameters; median |dt| {med:.2f} cm")

@@ -58,7 +58,10 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         "mnist": dict(lmax=6, sphere_epochs=30, flat_epochs=5, n_train=500, n_test=200, s2_channels=8,
                       so3_channels=16, sphere_lr=1e-2, sphere_norm=True, sphere_schedule="onecycle"),
     }),
-    # small: the recipe with 4,000 object steps (not yet measured at this budget: issue #13)
+    # small: the recipe sized for ~95 minutes of 2 CPU cores on datasets/synthetic-small (issue
+    # #13; measured step times: ~1.0 s an object step with 8 segmentation frames, ~1.4 s an epoch
+    # step with the segmentation on 8 of its 16 frames): 2,000 object steps, then 13 epochs of 188
+    # steps, lr 4e-3 as mini; validated at 5, 15, 30, 60 and 90 training minutes and at the end.
     "small": _with_recipe({
         # heads at 1/2 resolution (SegConfig.head_stride)
         "seg": dict(_CPU_SEG, dropout=0.1, head_stride=2),
@@ -69,7 +72,8 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         "graph": dict(grid_size=14, num_samples=400, hidden_dim=64, vote_cap=500, vote_seeds=64),
         "model": dict(crop_size=24, chamfer_points=500, loss_points=300, sampler="stratified",
                       global_feature=32, mask_depth_band=1.0),
-        "train": dict(epochs=30, object_steps=4000),
+        "train": dict(epochs=13, lr=4e-3, object_steps=2000, object_seg_frames=8, seg_frames=8, val_every=0,
+                      val_minutes=(5.0, 15.0, 30.0, 60.0, 90.0)),
         "mnist": dict(lmax=6, sphere_epochs=20, flat_epochs=10, sphere_lr=1e-2, sphere_norm=True,
                       sphere_schedule="onecycle"),
     }),

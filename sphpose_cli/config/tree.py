@@ -63,6 +63,9 @@ class ModelConfig(Section):
         radians each) apart, geodesically (> 0).
     hypothesis_inlier_m: an observed depth point is explained by a pose when the transformed
         model surface lies within this distance, metres (> 0).
+    hypothesis_free_space: weight (≥ 0) of the free-space violation in a hypothesis' score: the
+        fraction of its posed model points that would hide depth observed more than
+        ``hypothesis_inlier_m`` behind them (``model/hypotheses.py``); 0 = fitness alone.
     crop_input: what the per-object stage reads (ours, issue #13): ``features`` (a
         ``crop_size``² crop of the segmentation CNN's per-pixel features, the paper's) |
         ``image`` (a ``zoom_size``² zoom-in crop of RGB + mask + depth through a small object
@@ -78,6 +81,10 @@ class ModelConfig(Section):
         #13), not only its global mean and max: pooled features cannot say where in the crop the
         object's centre lies, so the head's (du, dv) stayed at the box centre. Off: the paper's
         pooled baseline.
+    centre_field: with depth and ``crop_input=image``, every masked depth pixel of the zoom-in
+        crop votes the object's centre through a per-pixel 3D offset field (``model/centre_field.py``;
+        ours, issue #13 item 7); the median vote replaces the baseline head's translation as the
+        keypoints' anchor (``kp_anchor``). Off (or without depth): the baseline's.
     """
 
     SECTION = "model"
@@ -106,11 +113,13 @@ class ModelConfig(Section):
     hypotheses: int = 1
     hypothesis_nms_cells: float = 2.0
     hypothesis_inlier_m: float = 0.01
+    hypothesis_free_space: float = 0.0
     crop_input: str = "features"
     zoom_size: int = 64
     zoom_widths: tuple[int, int, int] = (16, 48, 64)
     kp_anchor: bool = False
     base_spatial: bool = False
+    centre_field: bool = False
 
     def __post_init__(self) -> None:
         k = self.key
@@ -118,7 +127,7 @@ class ModelConfig(Section):
                               ("sampler", SAMPLERS), ("crop_input", ("features", "image"))):
             check.one_of(k(name), getattr(self, name), allowed)
         for name in ("use_sphere", "use_depth", "refine", "icp", "oracle_masks", "coarse_feature",
-                     "kp_relative", "t_from_centre", "kp_anchor", "base_spatial"):
+                     "kp_relative", "t_from_centre", "kp_anchor", "base_spatial", "centre_field"):
             check.flag(k(name), getattr(self, name))
         check.at_least(k("crop_size"), self.crop_size, 4)
         check.at_least(k("crop_margin"), self.crop_margin, 0, integer=False)
@@ -133,6 +142,7 @@ class ModelConfig(Section):
         check.at_least(k("hypotheses"), self.hypotheses, 1)
         check.positive(k("hypothesis_nms_cells"), self.hypothesis_nms_cells)
         check.positive(k("hypothesis_inlier_m"), self.hypothesis_inlier_m)
+        check.at_least(k("hypothesis_free_space"), self.hypothesis_free_space, 0, integer=False)
         if isinstance(self.zoom_widths, list):
             self.zoom_widths = tuple(self.zoom_widths)
         if check.number(k("zoom_size"), self.zoom_size, integer=True) < 16 or self.zoom_size % 8:
@@ -158,6 +168,7 @@ class LossConfig(Section):
     w_trans: weight of an L1 loss on the baseline head's translation alone (diameters; ours,
         issue #13; 0 = off, the paper's): its point loss mixes the translation with a rotation
         error that stays large for the asymmetric objects, and the keypoints are anchored on it.
+    w_field: weight of the centre field's L1 offset loss (diameters; ``model.centre_field``).
     """
 
     SECTION = "loss"
@@ -172,9 +183,11 @@ class LossConfig(Section):
     sph_soft_sigma_deg: float = 0.0
     seg_dice: float = 0.0
     w_trans: float = 0.0
+    w_field: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("w_seg", "w_sph", "w_cd", "w_kp", "w_param", "sph_soft_sigma_deg", "seg_dice", "w_trans"):
+        for name in ("w_seg", "w_sph", "w_cd", "w_kp", "w_param", "sph_soft_sigma_deg", "seg_dice", "w_trans",
+                     "w_field"):
             check.at_least(self.key(name), getattr(self, name), 0, integer=False)
         check.one_of(self.key("sym_target"), self.sym_target, SYM_TARGETS)
         check.at_least(self.key("sym_steps"), self.sym_steps, 1)
@@ -199,7 +212,10 @@ class TrainConfig(Section):
     about their rays by ``±data.inplane_rot_deg``), ``max_train_instances`` a step
     (``engine/object_phase.py``; ours, issue #13; 0 = off; needs ``model.crop_input=image``).
     object_seg_frames: each object-phase step also trains the segmentation on this many augmented
-    frames (0 = the segmentation waits for the epochs)."""
+    frames (0 = the segmentation waits for the epochs).
+    val_minutes: also validate when the training clock (wall minutes, validation excluded) first
+    passes each of these marks, during the object phase too (ours, issue #13: a learning curve
+    against time, e.g. ``5,15,30,60,120``; empty = by epochs only, ``val_every``)."""
 
     SECTION = "train"
 
@@ -218,6 +234,7 @@ class TrainConfig(Section):
     seg_frames: int = 0
     object_steps: int = 0
     object_seg_frames: int = 0
+    val_minutes: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         k = self.key
@@ -236,6 +253,10 @@ class TrainConfig(Section):
         check.at_least(k("seg_frames"), self.seg_frames, 0)
         check.at_least(k("object_steps"), self.object_steps, 0)
         check.at_least(k("object_seg_frames"), self.object_seg_frames, 0)
+        for v in self.val_minutes:
+            check.positive(k("val_minutes"), v)
+        if list(self.val_minutes) != sorted(set(self.val_minutes)):
+            raise check.bad(k("val_minutes"), "must be increasing", self.val_minutes)
 
 
 @dataclass
@@ -254,6 +275,9 @@ class Config:
 
     def __post_init__(self) -> None:
         check.one_of("profile", self.profile, PROFILES)
+        if self.model.centre_field and self.model.crop_input != "image":
+            raise check.bad("model.centre_field", "needs model.crop_input=image (the field votes over zoom-in "
+                            "crops)", self.model.centre_field)
         if self.train.object_steps and self.model.crop_input != "image":
             raise check.bad("train.object_steps", "needs model.crop_input=image (the object phase trains on "
                             "zoom-in crops)", self.train.object_steps)

@@ -110,7 +110,8 @@ CURVE_COLUMNS = ("train_min", "train_cpu_min", "epoch", "global_step", "val_adds
 def write_learning_curve(metrics_path: str | Path, out_csv: str | Path, out_png: str | Path | None = None) -> int:
     """The validation metrics of a run against its training time (issue #13's learning curve).
 
-    One row per validated epoch of ``metrics.jsonl``: ``train_min`` (wall minutes of training,
+    One row per validation of ``metrics.jsonl`` (validated epochs and ``train.val_minutes`` marks,
+    by training time; a mark's ``epoch`` is the epochs completed, 0 in the object phase): ``train_min`` (wall minutes of training,
     validation excluded, summed over resumes), ``train_cpu_min`` (CPU minutes of the training
     process), ``epoch``, ``global_step``, ``val_adds_auc`` / ``val_add_s_auc`` (ALL ADD-S and
     ADD(-S) AUC, %), ``rot_coarse_med_deg`` (median symmetry-aware coarse-rotation error,
@@ -119,8 +120,9 @@ def write_learning_curve(metrics_path: str | Path, out_csv: str | Path, out_png:
     import csv
     import io
 
-    rows = [r for r in read_metrics(metrics_path)
-            if r.get("event") == "epoch" and r.get("val_add_s_auc") is not None and "train_min" in r]
+    rows = sorted((r for r in read_metrics(metrics_path)
+                   if r.get("event") in ("epoch", "val") and r.get("val_add_s_auc") is not None and "train_min" in r),
+                  key=lambda r: r["train_min"])
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(CURVE_COLUMNS)

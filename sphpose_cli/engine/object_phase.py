@@ -28,6 +28,7 @@ import torch.nn.functional as F
 from sphpose_cli.data.loader import EpochSampler, PoseDataset, make_loader
 from sphpose_cli.engine.schedule import lr_factor
 from sphpose_cli.geometry.torch_rotations import ray_rotation
+from sphpose_cli.model.centre_field import crop_points
 from sphpose_cli.model.crops import mask_boxes
 from sphpose_cli.model.heads import reference_depth
 from sphpose_cli.model.object_losses import object_losses, total_loss
@@ -116,17 +117,33 @@ def roll_about_ray(x: torch.Tensor, R_ray: torch.Tensor, R: torch.Tensor, t: tor
     return x2, M @ R, (M @ t[:, :, None])[:, :, 0]
 
 
+def roll_vectors(v: torch.Tensor, theta: torch.Tensor) -> torch.Tensor:
+    """Ray-frame vector maps v (N, 3, Z, Z) turned by ``Rz(theta)`` (N,) radians, the rotation
+    :func:`roll_about_ray` applies about each ray (x towards y)."""
+    c, s = torch.cos(theta).to(v)[:, None, None], torch.sin(theta).to(v)[:, None, None]
+    return torch.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1], v[:, 2]], 1)
+
+
 def object_phase_losses(model, cache: CropCache, idx: torch.Tensor, theta: torch.Tensor) -> dict:
-    """The rotation-head and baseline losses of the cached instances ``idx`` rolled by ``theta``
-    (the network's own :func:`~sphpose_cli.model.object_losses.object_losses`: symmetry-aware
-    targets, CE, point loss) and their weighted sum ``loss``."""
+    """The rotation-head and baseline losses (and the centre field's) of the cached instances
+    ``idx`` rolled by ``theta`` (the network's own
+    :func:`~sphpose_cli.model.object_losses.object_losses`: symmetry-aware targets, CE, point
+    loss) and their weighted sum ``loss``. The field's depth points are taken from the unrolled
+    crops and rolled with them (content and vectors), so its targets stay exact."""
     dev = next(model.parameters()).device
-    boxes, K = cache.boxes[idx].to(dev), cache.K[idx].to(dev)
+    boxes, K, cls, z_ref = (getattr(cache, k)[idx].to(dev) for k in ("boxes", "K", "cls", "z_ref"))
     R_ray = ray_rotation(boxes[:, :2], K)
-    x, R, t = roll_about_ray(cache.x[idx].to(dev), R_ray, cache.R[idx].to(dev), cache.t[idx].to(dev),
-                             theta.to(dev))
-    _, crop = model.zoom_stage(x)
-    out = model.coarse_stage(crop, boxes, K, cache.cls[idx].to(dev), cache.z_ref[idx].to(dev))
+    x = cache.x[idx].to(dev)
+    n_x = x.shape[1]
+    if model.field is not None:   # the crops' depth points and validity roll with them
+        x = torch.cat([x, *crop_points(x, boxes, K, z_ref, model.diam[cls - 1], R_ray)], 1)
+    x, R, t = roll_about_ray(x, R_ray, cache.R[idx].to(dev), cache.t[idx].to(dev), theta.to(dev))
+    x, extra = x[:, :n_x], x[:, n_x:]
+    taps, crop = model.zoom_stage(x)
+    out = model.coarse_stage(crop, boxes, K, cls, z_ref)
+    if model.field is not None:
+        out.update(field=model.field(taps[0], x.shape[-1]), field_pts=roll_vectors(extra[:, :3], theta.to(dev)),
+                   field_ok=(extra[:, 3:4] > 0.999).to(x.dtype))
     objs = [{"R": R[i], "t": t[i]} for i in range(len(idx))]
     res = object_losses(model, out, objs, None)
     return {"loss": total_loss(res, model.cfg.loss), **res}
@@ -143,7 +160,7 @@ def _seg_batches(train_set, n: int, seed: int):
 
 
 def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress | None = None,
-                     log=None, train_set=None) -> None:
+                     log=None, train_set=None, hook=None) -> None:
     """``cfg.train.object_steps`` AdamW steps of the object branches on ``cache`` (in place).
 
     Batches of ``cfg.model.max_train_instances`` (64 when 0) instances drawn without replacement
@@ -152,14 +169,16 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
     augmented training frames), each step also trains the segmentation CNN on that many frames
     (its loss weighted ``loss.w_seg``): the object phase then costs the segmentation little of
     the budget it needs. ``log`` (a :class:`~sphpose_cli.engine.logging.MetricsLog`) receives a
-    ``{"event": "object_step", ...}`` record every ``train.log_every`` steps.
+    ``{"event": "object_step", ...}`` record every ``train.log_every`` steps; ``hook(step)``, when
+    given, runs after every step (the trainer's timed validation, which may leave eval mode: the
+    model is put back in training mode after it).
     """
     tc = cfg.train
     steps = int(tc.object_steps)
     n_seg = int(tc.object_seg_frames) if train_set is not None else 0
     train_seg = ("seg",) if n_seg else ()
     params = [p for name, p in model.named_parameters()
-              if name.split(".")[0] in ("zoom", "rot_head", "baseline") + train_seg and p.requires_grad]
+              if name.split(".")[0] in ("zoom", "rot_head", "baseline", "field") + train_seg and p.requires_grad]
     frames = _seg_batches(train_set, n_seg, seed) if n_seg else None
     opt = torch.optim.AdamW(params, lr=tc.lr, weight_decay=tc.weight_decay)
     warm = max(1, steps // 20)
@@ -191,16 +210,20 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
                        **{k: float(v.detach()) for k, v in out.items()}, "lr": opt.param_groups[0]["lr"]})
         if progress is not None:
             progress.advance(1, status=f"objects loss {float(out['loss'].detach()):.4f}")
+        if hook is not None:
+            hook(step)
+            model.train()
 
 
-def object_phase(model, ds, meta, cfg, train_set, progress: Progress | None = None, log=None) -> bool:
+def object_phase(model, ds, meta, cfg, train_set, progress: Progress | None = None, log=None,
+                 hook=None) -> bool:
     """The whole phase for a trainer: cache the crops of ``train_set``'s frames (unaugmented),
-    then :func:`run_object_phase` (segmentation frames from ``train_set`` itself). False when
+    then :func:`run_object_phase` (segmentation frames from ``train_set`` itself; ``hook`` as there). False when
     interrupted (Ctrl-C; the model is then half-trained and the caller saves nothing)."""
     plain = PoseDataset(ds, [], meta, cfg, train=False, frames=train_set.frames)
     try:
         cache = build_crop_cache(model, plain, progress)
-        run_object_phase(model, cache, cfg, int(cfg.train.seed), progress, log, train_set)
+        run_object_phase(model, cache, cfg, int(cfg.train.seed), progress, log, train_set, hook)
     except KeyboardInterrupt:
         return False
     return True

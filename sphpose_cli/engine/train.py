@@ -17,9 +17,7 @@ from __future__ import annotations
 import math
 import random
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import torch
@@ -33,44 +31,13 @@ from sphpose_cli.engine.logging import MetricsLog, TrainClock, plot_loss_curve, 
 from sphpose_cli.engine.runconfig import (RESUMABLE_KEYS, Factory, batch_size_of, default_factory, diff_configs,
                                           workers_of)
 from sphpose_cli.engine.schedule import lr_factor
+from sphpose_cli.engine.timed_validation import TimedValidation
+from sphpose_cli.engine.train_options import TrainOptions, TrainResult
 from sphpose_cli.engine.validate import train_val_frames, validate
 from sphpose_cli.errors import SphposeError
 from sphpose_cli.utils.atomic import check_output_dir, removed_on_error, write_json
 from sphpose_cli.utils.progress import NO_PROGRESS, Progress, or_null
 from sphpose_cli.utils.signals import StopFlag
-
-
-@dataclass
-class TrainOptions:
-    """Options of ``sphpose train`` (see its --help). ``stop_after_steps`` stops (and saves) once
-    that many steps are done in total — the hidden ``--stop-after-steps`` used by tests."""
-
-    data: Path
-    out: Path
-    profile: str | None = None  # None: the --config file's profile, else mini
-    config_file: Path | None = None
-    overrides: Sequence[str] = ()
-    epochs: int | None = None
-    max_steps: int | None = None
-    device: str = "cpu"
-    seed: int | None = None
-    resume: bool = False
-    backbone_weights: Path | None = None
-    workers: int | None = None
-    stop_after_steps: int | None = None
-    validate: bool = True
-
-
-@dataclass
-class TrainResult:
-    status: str  # "finished" | "interrupted" | "stopped"
-    global_step: int
-    epoch: int
-    run_dir: Path
-    best_metric: float | None = None
-    history: list = field(default_factory=list)
-    world_size: int = 1
-    is_main: bool = True  # rank 0 (the process that reports and writes)
 
 
 def resolve_config(opts: TrainOptions, fx: Factory):
@@ -200,6 +167,8 @@ class _Trainer:
             np.random.seed(seed + info.rank)
             random.seed(seed + info.rank)
         self.log = MetricsLog(self.out / "metrics.jsonl", enabled=info.is_main)
+        self.timed = TimedValidation(cfg.train.val_minutes, self.clock.wall_s / 60) \
+            if self.opts.validate and self.val_frames and cfg.train.val_minutes else None
         if ck is not None:
             self.log.truncate_to(self.global_step)
         elif info.is_main and self.log.path.exists():
@@ -274,11 +243,16 @@ class _Trainer:
         if not (self.cfg.train.object_steps and getattr(self.model, "has_object_phase", False)) \
                 or self.object_done or self.global_step > 0:
             return True
-        if not object_phase(self.model, self.ds, self.meta, self.cfg, self.train_set, self.progress, self.log):
+        if not object_phase(self.model, self.ds, self.meta, self.cfg, self.train_set, self.progress, self.log,
+                            hook=self._timed_validation):
             return False
         self.object_done = True
         self._save(0, 0, 0)
         return True
+
+    def _timed_validation(self, object_step: int = 0) -> None:
+        if self.timed is not None:
+            self.timed.maybe_validate(self, object_step)
 
     def _should_stop(self, flag: StopFlag) -> bool:
         stop = flag.set or (self.opts.stop_after_steps is not None
@@ -355,6 +329,7 @@ class _Trainer:
                 self._save(e, k, self.global_step)
                 self.epoch, self.epoch_step = e, k
                 return "interrupted"
+            self._timed_validation()
             if self._should_stop(flag):
                 self._save(e, k, self.global_step)
                 self.epoch, self.epoch_step = e, k
@@ -370,7 +345,7 @@ class _Trainer:
         self.clock.tick()
         clock = {"train_min": self.clock.wall_s / 60, "train_cpu_min": self.clock.cpu_s / 60}
         metrics = {}
-        if self.opts.validate and self.val_frames and val_every > 0 and ((e + 1) % val_every == 0 or last):
+        if self.opts.validate and self.val_frames and (last or (val_every > 0 and (e + 1) % val_every == 0)):
             if self.info.is_main:
                 metrics = validate(self.model, self.ds, self.val_frames, self.meta, self.cfg, self.device,
                                    self.out / "val" / f"epoch_{e + 1:03d}")

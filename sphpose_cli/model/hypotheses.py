@@ -6,7 +6,8 @@ flip). With ``model.hypotheses = K > 1`` and depth, inference takes the spherica
 within ``model.hypothesis_nms_cells · 2π / sphere.grid`` radians, geodesically, of a cell
 already taken), turns each into ``R_m2c = R_ray · R_cell``, gives it the pipeline pose's object
 centre, refines it by ICP against the object's masked depth points, and keeps, among these and
-the pipeline's own pose, the one the depth explains best (:func:`depth_fitness`).
+the pipeline's own pose, the one the depth explains best (:func:`depth_fitness`), less what it
+would hide of the depth seen behind it (:func:`free_space_violation`, ``model.hypothesis_free_space``).
 
 Without depth (``model.use_depth=false`` or no depth image), with the MLP rotation head or
 without the spherical head, K > 1 falls back to K = 1: the pipeline's pose, unchanged.
@@ -92,8 +93,38 @@ def depth_fitness(tree: cKDTree, obs: np.ndarray, R: np.ndarray, t: np.ndarray,
     return float(ok.mean()), rmse
 
 
+def free_space_violation(model_pts: np.ndarray, R: np.ndarray, t: np.ndarray, depth_m: np.ndarray,
+                         K: np.ndarray, tol_m: float) -> float:
+    """How much of the posed model would hide what the camera sees behind it.
+
+    Args:
+        model_pts: (M, 3) model surface points, metres, model frame; R (3, 3), t (3,) metres the
+            ``R_m2c, t_m2c`` to test; depth_m: (H, W) metres, 0 invalid, the whole image's depth;
+            K: (3, 3) pixels; tol_m: metres.
+    Returns:
+        The fraction, among the posed points in front of the camera that project (rounded) onto
+        a valid depth pixel, of those whose observed depth lies more than ``tol_m`` *behind* them:
+        a surface seen through where the pose puts the object (the free-space violation of the
+        hypothesis-verification literature, e.g. Vidal et al. 2018). Points on the object's hidden
+        side project onto its own visible surface, which lies in front of them, and count
+        nothing; an occluder in front costs nothing either. 0 when no point lands on valid depth.
+    """
+    p = np.asarray(model_pts, np.float64) @ np.asarray(R, np.float64).T + np.asarray(t, np.float64)
+    p = p[p[:, 2] > 1e-6]
+    H, W = depth_m.shape
+    u = np.rint(p[:, 0] / p[:, 2] * K[0, 0] + K[0, 2]).astype(np.int64)
+    v = np.rint(p[:, 1] / p[:, 2] * K[1, 1] + K[1, 2]).astype(np.int64)
+    inside = (u >= 0) & (u < W) & (v >= 0) & (v < H)
+    d = depth_m[v[inside], u[inside]]
+    valid = d > 0
+    if not valid.any():
+        return 0.0
+    return float(np.mean(d[valid] > p[inside][valid, 2] + tol_m))
+
+
 def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: np.ndarray,
-                  model_pts: np.ndarray, centre_m: np.ndarray, cfg, fit) -> tuple[np.ndarray, np.ndarray, int]:
+                  model_pts: np.ndarray, centre_m: np.ndarray, cfg, fit,
+                  view: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, int]:
     """The best-explained of the pipeline's pose and the rotation hypotheses.
 
     Args:
@@ -103,9 +134,12 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
             then ``fit(obs, model_pts, R, t)`` (ICP against the depth, ``model/poses.py``).
         obs: (N, 3) observed masked depth points, metres, camera frame.
         model_pts: (M, 3) model surface points, metres, model frame.
+        view: ``(depth_m (H, W) metres, K (3, 3))`` of the image, for the free-space term.
     Returns:
-        (R_m2c, t_m2c, index of the chosen candidate): the highest :func:`depth_fitness`
-        fitness at ``model.hypothesis_inlier_m``, ties broken by the lower rmse, then by the
+        (R_m2c, t_m2c, index of the chosen candidate): the highest score, the
+        :func:`depth_fitness` fitness at ``model.hypothesis_inlier_m`` minus
+        ``model.hypothesis_free_space`` times the :func:`free_space_violation` at the same
+        tolerance (with ``view``; 0 = fitness alone), ties broken by the lower rmse, then by the
         earlier candidate (the pipeline's pose first, then the head's ranking).
     """
     R0, t0 = base
@@ -114,7 +148,11 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
     for R in np.asarray(R_hyp, np.float64):
         cands.append(fit(obs, model_pts, R, centre_cam - R @ centre_m))
     tree = cKDTree(np.asarray(model_pts, np.float64))
-    keys = [depth_fitness(tree, obs, R, t, cfg.model.hypothesis_inlier_m) for R, t in cands]
-    best = max(range(len(cands)), key=lambda j: (keys[j][0], -keys[j][1], -j))
+    m = cfg.model
+    keys = [depth_fitness(tree, obs, R, t, m.hypothesis_inlier_m) for R, t in cands]
+    w_free = float(m.hypothesis_free_space) if view is not None else 0.0
+    score = [k[0] - (w_free * free_space_violation(model_pts, R, t, view[0], view[1], m.hypothesis_inlier_m)
+                     if w_free > 0 else 0.0) for k, (R, t) in zip(keys, cands)]
+    best = max(range(len(cands)), key=lambda j: (score[j], -keys[j][1], -j))
     R, t = cands[best]
     return np.asarray(R, np.float64), np.asarray(t, np.float64), best

@@ -31,7 +31,7 @@ graph/baseline direct pose; ``regression=cnn`` → no graph convolution.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 import torch
@@ -41,7 +41,9 @@ import torch.nn.functional as F
 from sphpose_cli.config import Config
 from sphpose_cli.errors import SphposeError
 from sphpose_cli.geometry.torch_rotations import R_to_rot6d, ray_rotation
+from sphpose_cli.model.centre_field import CentreField, field_outputs
 from sphpose_cli.model.crops import crop_maps, mask_boxes, uv_to_crop
+from sphpose_cli.model.detection import STAGES, Detection
 from sphpose_cli.model.graph import GraphDecoder, PointHead, build_graph_input, stack_graph_field, vertex_inputs
 from sphpose_cli.model.heads import BaselineHead, GlobalContext, baseline_pose, reference_depth
 from sphpose_cli.model.hypotheses import hypothesis_rotations
@@ -55,26 +57,7 @@ from sphpose_cli.model.symmetry import SymmetryGroup, group_members
 from sphpose_cli.model.object_losses import object_losses, total_loss
 from sphpose_cli.model.zoom import ZoomCNN, zoom_inputs
 
-STAGES = ("segmentation", "spherical", "sampling_matching", "gcn", "voting_fitting")
-
-
-@dataclass
-class Detection:
-    """One detected object: pose, coarse rotation, mask and stage timings.
-
-    obj_id: BOP id; score: mean class probability on the mask (1.0 for oracle masks);
-    R_m2c (3, 3), t_m2c (3,) metres; R_coarse (3, 3) the rotation head's (or baseline's) coarse
-    rotation; mask (H, W) bool; timings: seconds per stage (:data:`STAGES`): ``segmentation``
-    is the image's (shared by its detections), the others are this object's share.
-    """
-
-    obj_id: int
-    score: float
-    R_m2c: np.ndarray
-    t_m2c: np.ndarray
-    R_coarse: np.ndarray
-    mask: np.ndarray
-    timings: dict = field(default_factory=dict)
+__all__ = ["STAGES", "Detection", "PoseNet", "build_model"]
 
 
 class PoseNet(nn.Module):
@@ -95,6 +78,8 @@ class PoseNet(nn.Module):
         need_base = (not m.use_sphere) or (not m.refine) or (m.regression == "cnn" and m.target == "parameter") \
             or (m.kp_anchor and self.use_graph_stage)
         self.baseline = BaselineHead(c_crop, max(32, cfg.seg.feat_channels), m.base_spatial) if need_base else None
+        use_field = m.centre_field and m.use_depth and self.zoom is not None
+        self.field = CentreField(taps[0], max(32, cfg.seg.feat_channels)) if use_field else None
         c_sph = (self.rot_head.out_channels if self.rot_head is not None else 0) + (6 if m.coarse_feature else 0)
         self.context = None
         if self.use_graph_stage and m.global_feature > 0:
@@ -166,7 +151,8 @@ class PoseNet(nn.Module):
                                   for o, d, bx, k in zip(objs, diam.tolist(), boxes, Kn)], device=dev, dtype=logits.dtype)
         if self.zoom is not None:
             depth_t = torch.from_numpy(depth_np)[:, None].to(dev, logits.dtype) if use_d else None
-            taps, crop = self.zoom_stage(zoom_inputs(rgb, depth_t, mask_t, b_idx, boxes, m.zoom_size, z_ref, diam))
+            x_zoom = zoom_inputs(rgb, depth_t, mask_t, b_idx, boxes, m.zoom_size, z_ref, diam)
+            taps, crop = self.zoom_stage(x_zoom)
             tap_idx, tap_boxes = own, boxes
         else:
             crop = torch.cat([crop_maps(feat, b_idx, boxes, m.crop_size, (H, W)),
@@ -174,6 +160,9 @@ class PoseNet(nn.Module):
             taps, tap_idx, tap_boxes = seg_out["taps"], b_idx, None
         out = self.coarse_stage(crop, boxes, Kn, cls, z_ref)
         out.update(b=b_idx, taps=taps, tap_idx=tap_idx, tap_boxes=tap_boxes)
+        if self.field is not None and use_d:
+            out.update(field_outputs(self.field, taps[0], x_zoom, boxes, Kn, z_ref, diam, out["R_ray"],
+                                     out["R_coarse"].detach(), self.kp_model[cls - 1, -1], out.get("base_t")))
         tick("spherical")
         if not self.use_graph_stage:
             return out
@@ -189,10 +178,11 @@ class PoseNet(nn.Module):
         heads = head(g_out["taps"], g_out["tap_idx"], (H, W), graphs, sph, xyz_scale=diam, boxes=g_out["tap_boxes"])
         if m.kp_anchor:
             # Keypoints anchored on the coarse pose: each vertex's offsets are the head's residual
-            # plus the offsets from the vertex to R_coarse · kp_model + t_coarse (both detached:
-            # the graph corrects the coarse pose, it does not train it).
+            # plus the offsets from the vertex to R_coarse · kp_model + t_coarse (t_coarse: the
+            # centre field's with model.centre_field, else the baseline's; both detached: the
+            # graph corrects the coarse pose, it does not train it).
             kp_c = self.kp_model[g_out["cls"] - 1] @ g_out["R_coarse"].detach().transpose(1, 2) \
-                + g_out["base_t"].detach()[:, None]
+                + g_out.get("field_t", g_out["base_t"]).detach()[:, None]
             anchor = (kp_c[:, None] - heads["vertices"].detach()[:, :, None]) / diam[:, None, None, None]
             heads["kp_offsets"] = heads["kp_offsets"] + anchor
         elif m.kp_relative:

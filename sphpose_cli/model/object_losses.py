@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from sphpose_cli.model.centre_field import field_loss
 from sphpose_cli.model.graph import (chamfer_distance, keypoint_offset_targets, kp_offset_l1_loss, params_to_pose,
                                      points_in_mask, pose_point_loss)
 from sphpose_cli.model.symmetry import symmetric_targets
@@ -32,7 +33,8 @@ def object_losses(net, out: dict, objs: list[dict], rng) -> dict:
     (``model/symmetry.py``), ``orbit`` the CE over all of its cells; the Chamfer and
     parameter losses keep the GT pose (both are symmetric in the object's surface / ADD-S).
     With ``loss.w_trans`` > 0 and a baseline head, ``loss_trans`` is the L1 error of its
-    translation, (|dx| + |dy| + |dz|) / diameter, averaged over the objects."""
+    translation, (|dx| + |dy| + |dz|) / diameter, averaged over the objects. With the centre
+    field (``out["field"]``), ``loss_field`` is its offsets' L1 error to the GT centre."""
     m, w = net.cfg.model, net.cfg.loss
     dev, dt = out["boxes"].device, out["boxes"].dtype
     R_gt = torch.stack([torch.as_tensor(o["R"]) for o in objs]).to(dev, dt)
@@ -54,6 +56,10 @@ def object_losses(net, out: dict, objs: list[dict], rng) -> dict:
         params.append(pose_point_loss(out["base_R"], out["base_t"], R_gt, t_gt, pts, sym, diam))
         if w.w_trans > 0:   # the baseline's translation on its own: L1 of the centre, diameters
             res["loss_trans"] = ((out["base_t"] - t_gt).abs().sum(-1) / diam).mean()
+    if "field" in out:      # the centre field's offsets to the GT centre (ray frame, diameters)
+        c_gt = (R_gt @ net.kp_model[ci, -1][:, :, None])[:, :, 0] + t_gt
+        c_ray = (out["R_ray"].transpose(1, 2) @ c_gt[:, :, None])[:, :, 0]
+        res["loss_field"] = field_loss(out["field"], out["field_pts"], out["field_ok"], c_ray, diam)
     if "heads" in out:
         # the graph stage ran on the first n objects (model.max_graph_instances)
         h, n = out["heads"], len(out["graphs"])

@@ -47,7 +47,7 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
         obs, _ = depth_to_points(depth_m, K, mask)
         if len(obs) >= 10:
             R, t, _ = verified_pose((R, t), out["R_hyp"][i], obs, model_pts, kp_model[-1], cfg,
-                                    lambda o, p, R0, t0: icp_to_depth(o, p, R0, t0, cfg.graph))
+                                    lambda o, p, R0, t0: icp_to_depth(o, p, R0, t0, cfg.graph), (depth_m, K))
     return R, t
 
 

@@ -20,7 +20,7 @@ import torch.nn.functional as F
 from sphpose_cli.model.crops import crop_maps
 
 ZOOM_CHANNELS = 6
-_DEPTH_CLAMP = 2.0
+DEPTH_CLAMP = 2.0
 
 
 def zoom_inputs(rgb: torch.Tensor, depth: torch.Tensor | None, masks: torch.Tensor, img_idx: torch.Tensor,
@@ -46,7 +46,7 @@ def zoom_inputs(rgb: torch.Tensor, depth: torch.Tensor | None, masks: torch.Tens
         d = crop_maps(depth, img_idx, boxes, size)
         v = crop_maps(valid, img_idx, boxes, size)
         ok = (v > 0.999).to(rgb.dtype)
-        rel = ((d - z_ref[:, None, None, None]) / diam[:, None, None, None]).clamp(-_DEPTH_CLAMP, _DEPTH_CLAMP)
+        rel = ((d - z_ref[:, None, None, None]) / diam[:, None, None, None]).clamp(-DEPTH_CLAMP, DEPTH_CLAMP)
         parts += [rel * ok, ok]
     return torch.cat(parts, dim=1)
 

@@ -237,3 +237,39 @@ def test_object_phase_needs_zoom_crops(toy_data, tmp_path):
     with pytest.raises(SphposeError, match="train.object_steps needs model.crop_input=image"):
         run_train(_opts(toy_data, tmp_path / "r", overrides=["train.object_steps=3", "model.crop_input=features"]))
     assert not (tmp_path / "r").exists()
+
+
+def test_timed_validation_marks():
+    """``TimedValidation.due``: the latest mark passed, once; marks passed together validate once;
+    marks at or before a resumed run's clock are not validated again."""
+    from sphpose_cli.engine.distributed import DistInfo
+    from sphpose_cli.engine.timed_validation import TimedValidation
+
+    tv, info = TimedValidation((5, 15, 30, 60, 120)), DistInfo()
+    assert tv.due(4.9, info) is None and tv.due(5.0, info) == 5.0 and tv.due(6.0, info) is None
+    assert tv.due(31.0, info) == 30.0 and tv.marks == [60.0, 120.0]
+    assert TimedValidation((5, 15, 30), start_min=15.0).marks == [30.0]
+
+
+def test_val_minutes_validate_inside_the_object_phase(toy_data, tmp_path, monkeypatch):
+    """``train.val_minutes``: a mark passed during the object phase validates there (an ``event:
+    val`` record with its object step, epoch 0) and the learning curve holds it before the last
+    epoch's validation, by training time."""
+    import csv
+
+    import sphpose_cli.engine.infer as infer
+
+    scores = iter([{"adds_auc": 20.0, "add_s_auc": 10.0}, {"adds_auc": 60.0, "add_s_auc": 40.0}])
+    dirs = []
+    monkeypatch.setattr(infer, "score_predictions", lambda ds, frames, preds, out_dir: dirs.append(out_dir.name)
+                        or next(scores))
+    run_train(_opts(toy_data, tmp_path / "r", epochs=1, validate=True,
+                    overrides=[*ZOOM, "train.val_every=0", "train.val_minutes=1e-9,1e6"]))
+    recs = read_metrics(tmp_path / "r" / "metrics.jsonl")
+    val = [r for r in recs if r["event"] == "val"]
+    assert len(val) == 1 and val[0]["object_step"] == 1 and val[0]["epoch"] == 0 and val[0]["mark_min"] == 1e-9
+    assert dirs == ["min_1e-09", "epoch_001"]
+    with (tmp_path / "r" / "learning_curve.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [(int(r["epoch"]), float(r["val_adds_auc"])) for r in rows] == [(0, 20.0), (1, 60.0)]
+    assert float(rows[0]["train_min"]) < float(rows[1]["train_min"])

@@ -22,12 +22,14 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: NEW_FIELDS are (before NEW_FIELDS: mini 67d437c747dd, small fc820932a9b7, paper 32ae991e27c6),
 #: and the CPU profiles carry issue #13's recipe (PROFILE_CHANGES). Before the RGB-D segmentation,
 #: Dice, translation-loss and position-aware baseline fields: mini 9a29529c11a1, small ff7373bab024,
-#: paper 841f9b5779c3.
-HASHES = {"mini": "756774e7bc77", "small": "39f61cf70a29", "paper": "66b6ba767d2e"}
+#: paper 841f9b5779c3. Before the centre field, free-space and clock-validation fields and the small
+#: profile's 95-minute sizing (session 6): mini 756774e7bc77, small 39f61cf70a29, paper 66b6ba767d2e.
+HASHES = {"mini": "ac03599d8761", "small": "02ddb44dd58f", "paper": "01968b221f10"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
-#: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3)
-OLD_HASHES = {"mini": "a4cd3898f1ed", "small": "7f5fda4fd1a6", "paper": "66b6ba767d2e"}
+#: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
+#: before session 6's fields: mini a4cd3898f1ed, small 7f5fda4fd1a6, paper 66b6ba767d2e)
+OLD_HASHES = {"mini": "f981108375d5", "small": "11dd8184b709", "paper": "01968b221f10"}
 
 
 #: the CPU profiles' training recipe (issue #13): zoom-in crops of the image through an object CNN,
@@ -39,7 +41,9 @@ _RECIPE = {"data.inplane_rot_deg": 180.0, "sphere.norm": True, "model.crop_input
            "seg.in_depth": True, "loss.seg_dice": 1.0, "model.base_spatial": True, "loss.w_trans": 1.0}
 MINI_RECIPE = {**_RECIPE, "train.object_steps": 800, "train.object_seg_frames": 8, "train.epochs": 7,
                "train.val_every": 7}
-SMALL_RECIPE = {**_RECIPE, "train.object_steps": 4000}
+SMALL_RECIPE = {**_RECIPE, "train.object_steps": 2000, "train.object_seg_frames": 8, "train.epochs": 13,
+                "train.lr": 0.004, "train.seg_frames": 8, "train.val_every": 0,
+                "train.val_minutes": [5.0, 15.0, 30.0, 60.0, 90.0]}
 #: fields added since the golden, with their default in every profile (issue #13: hypotheses
 #: verified by depth, inference-time, 1 = the paper's pipeline; symmetry-aware / soft rotation
 #: targets, "none" / 0 = the paper's loss)
@@ -53,7 +57,10 @@ NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.h
               "train.object_seg_frames": 0,
               # segmentation from RGB-D with a Dice term, a translation loss (issue #13)
               "seg.in_depth": False, "loss.seg_dice": 0.0, "loss.w_trans": 0.0,
-              "model.base_spatial": False}
+              "model.base_spatial": False,
+              # the centre field, free space in the verification, validation by the clock (issue #13)
+              "model.centre_field": False, "loss.w_field": 1.0, "model.hypothesis_free_space": 0.0,
+              "train.val_minutes": []}
 #: deliberate changes of the CPU profiles since the golden (issue #13: the training recipe that
 #: learns poses in the demo's budget; docs/network.md, "What our own choices bought")
 PROFILE_CHANGES = {"mini": MINI_RECIPE, "small": SMALL_RECIPE, "paper": {}}
@@ -95,7 +102,7 @@ def test_an_old_resolved_config_reads_as_it_was_trained(profile):
     assert set(PROFILE_CHANGES[profile]) - set(NEW_FIELDS) <= {f"{s}.{k}" for s, d in old.items()
                                                               if isinstance(d, dict) for k in d}
     assert set(NEW_FIELDS) - {"model.hypotheses", "model.hypothesis_nms_cells",
-                              "model.hypothesis_inlier_m"} <= set(SINCE_KEYS)
+                              "model.hypothesis_inlier_m", "model.hypothesis_free_space"} <= set(SINCE_KEYS)
 
 
 def test_profile_hashes_are_pinned():

@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 import sphpose_cli.model.network as network
 from sphpose_cli.config import load_config, with_inference_overrides
 from sphpose_cli.geometry.rotations import angle_between, is_rotation
-from sphpose_cli.model.hypotheses import depth_fitness, nms_cells, nms_radius, verified_pose
+from sphpose_cli.model.hypotheses import depth_fitness, free_space_violation, nms_cells, nms_radius, verified_pose
 from sphpose_cli.model.network import build_model
 from sphpose_cli.model.poses import icp_to_depth, pipeline_pose
 from sphpose_cli.geometry.torch_rotations import geodesic_angle
@@ -64,6 +64,57 @@ def test_depth_picks_the_hypothesis_that_explains_it_over_a_flipped_pipeline_pos
     R, t, j = verified_pose(base, np.stack([flip, off]), obs, model, centre, cfg,
                             lambda o, p, R0, t0: icp_to_depth(o, p, R0, t0, cfg.graph))
     assert j == 2 and angle_between(R, R_true) < angle_between(off, R_true) < angle_between(flip, R_true)
+
+
+def test_free_space_violation_counts_points_hiding_seen_depth():
+    """A wall at 1 m fills the view (fx = fy = 100, 80 × 60): a 10 cm plate posed 0.5 m in front
+    of it would hide the wall at every one of its points (1.0); on the wall, or behind it
+    (occluded), nothing (0.0); points on invalid depth do not count, points behind an occluder
+    do not violate; out of the image entirely, 0."""
+    K = np.array([[100.0, 0, 40], [0, 100.0, 30], [0, 0, 1]])
+    depth = np.full((60, 80), 1.0)
+    g = np.linspace(-0.05, 0.05, 11)
+    plate = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    plate = np.concatenate([plate, np.zeros((len(plate), 1))], 1)
+    I = np.eye(3)
+    assert free_space_violation(plate, I, np.array([0, 0, 0.5]), depth, K, 0.01) == 1.0
+    assert free_space_violation(plate, I, np.array([0, 0, 1.0]), depth, K, 0.01) == 0.0
+    assert free_space_violation(plate, I, np.array([0, 0, 1.5]), depth, K, 0.01) == 0.0
+    # left half invalid; right half an occluder at 0.3 m above row 30, the wall at 0.8 m below:
+    # the plate at 0.5 m lands on valid depth where x >= 0 (u = 40 + 200 x), 6 of its 11 columns,
+    # and violates it where also y >= 0 (v = 30 + 200 y), 6 of its 11 rows: 36 / 66
+    part = np.zeros((60, 80))
+    part[:30, 40:], part[30:, 40:] = 0.3, 0.8
+    assert free_space_violation(plate, I, np.array([0, 0, 0.5]), part, K, 0.01) == pytest.approx(6 / 11)
+    assert free_space_violation(plate, I, np.array([5.0, 0, 0.5]), depth, K, 0.01) == 0.0
+
+
+def test_free_space_breaks_a_tie_that_fitness_alone_leaves():
+    """Two poses explain the visible points equally (the same visible face), but one (the box
+    turned 180° about its face's x axis) puts the box's body in front of that face, where the
+    camera would have seen it: with ``model.hypothesis_free_space`` the other wins; without it
+    the tie goes to the earlier candidate."""
+    K = np.array([[100.0, 0, 40], [0, 100.0, 30], [0, 0, 1]])
+    rng = np.random.default_rng(0)
+    # a box 4 × 4 × 20 cm seen end-on: its near face (z = 0.5 m) is what the depth shows
+    g = np.arange(-4, 5) * 0.005                                     # a grid the turn maps onto itself
+    face = np.concatenate([np.stack(np.meshgrid(g, g), -1).reshape(-1, 2), np.zeros((81, 1))], 1)
+    body = rng.uniform((-0.02, -0.02, 0.0), (0.02, 0.02, 0.2), (600, 3))
+    model = np.concatenate([face, body])
+    depth = np.full((60, 80), 0.9)                                   # a wall at 0.9 m
+    R_good, t = np.eye(3), np.array([0.0, 0.0, 0.5])                 # the body goes away from the camera
+    R_bad = np.diag([1.0, -1.0, -1.0])                               # turned about x: the body comes forward
+    u = np.rint(face[:, 0] / 0.5 * 100 + 40).astype(int)
+    v = np.rint(face[:, 1] / 0.5 * 100 + 30).astype(int)
+    depth[v, u] = 0.5
+    obs = face + t
+    fit = lambda o, p, R0, t0: (R0, t0)  # noqa: E731
+    cfg = load_config("mini", overrides=["model.hypothesis_free_space=0"])
+    _, _, j = verified_pose((R_bad, t), np.stack([R_good]), obs, model, np.zeros(3), cfg, fit, (depth, K))
+    assert j == 0
+    cfg = load_config("mini", overrides=["model.hypothesis_free_space=1"])
+    _, _, j = verified_pose((R_bad, t), np.stack([R_good]), obs, model, np.zeros(3), cfg, fit, (depth, K))
+    assert j == 1
 
 
 def test_the_pipeline_pose_wins_ties_and_is_kept_unchanged():
@@ -176,8 +227,9 @@ def test_posenet_verifies_every_detection(tiny, monkeypatch):
     seen = []
     real = poses.verified_pose
 
-    def spy(base_pose, R_hyp, obs, model_pts, centre, cfg, fit):
-        res = real(base_pose, R_hyp, obs, model_pts, centre, cfg, fit)
+    def spy(base_pose, R_hyp, obs, model_pts, centre, cfg, fit, view):
+        res = real(base_pose, R_hyp, obs, model_pts, centre, cfg, fit, view)
+        assert view[0].shape == batch["depth"].shape[-2:] and view[1].shape == (3, 3)
         seen.append((base_pose, R_hyp, res))
         return res
 

@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
-from sphpose_cli.experiments.ablation.suites import SUITES, ablation_epochs, ablation_max_steps, variant_overrides
+from sphpose_cli.experiments.ablation.suites import (SUITES, ablation_epochs, ablation_max_steps, ablation_settings,
+                                                     variant_overrides)
 from sphpose_cli.errors import SphposeError
 
 
@@ -145,6 +146,8 @@ def build_plan(suites: list[str], profile: str, data: Path, seed: int, backend: 
         fingerprint: dataset fingerprint (default: :func:`data_fingerprint` of ``data``).
         max_steps: step budget per training (-1: :func:`suites.ablation_max_steps` of the
             profile; None or 0: whole epochs).
+
+    Every run's training overrides start with :func:`suites.ablation_settings` of the profile.
     """
     if epochs is None:
         epochs = ablation_epochs(profile, backend.default_epochs(profile))
@@ -160,6 +163,7 @@ def build_plan(suites: list[str], profile: str, data: Path, seed: int, backend: 
         suite = SUITES[sname]
         for vname in suite.variants:
             train, infer = variant_overrides(vname)
+            train = ablation_settings(profile) + train
             if not infer_set:
                 train, infer = tuple(sorted(train + infer)), ()
             chash = backend.config_hash(profile, train)

@@ -215,9 +215,22 @@ EPOCH_SCALE: dict[str, float] = {"mini": 0.4, "small": 1 / 30, "paper": 1.0}
 
 
 #: step budget of one ablation training per profile (``train.max_steps``; the LR schedule spans
-#: it): small 300 steps (of its 372-step epoch) put the whole small suite at 62 min on 2 cores
-#: (docs/ablations.md, "Budget"; the issue allows 90). None: whole epochs. ``--max-steps`` overrides.
-ABLATION_MAX_STEPS: dict[str, int | None] = {"mini": None, "small": 300, "paper": None}
+#: it). small: 200 steps of its 188-step epochs (2 epochs, the second cut), after the object
+#: phase of :data:`ABLATION_SETTINGS`; None: whole epochs. ``--max-steps`` overrides.
+ABLATION_MAX_STEPS: dict[str, int | None] = {"mini": None, "small": 200, "paper": None}
+
+#: training overrides every ablation run of a profile gets before its variant's (part of the
+#: config hash, hence of the cache key). small (issue #13): the object phase cut from the
+#: profile's 2,000 steps to 240 and no validation by the clock. Sized from the step times of the
+#: small profile's own training (~1.0 s an object step, ~1.4 s an epoch step on 2 threads; about
+#: 1.7x that on the one thread of a ``--jobs 2`` job): ~8 min of object phase + ~9 min of epochs
+#: + inference per training, 12 trainings on 2 jobs in ~2 h. Estimated, not yet run as a suite.
+ABLATION_SETTINGS: dict[str, tuple[str, ...]] = {"small": ("train.object_steps=240", "train.val_minutes=")}
+
+
+def ablation_settings(profile: str) -> tuple[str, ...]:
+    """The training overrides every ablation run of ``profile`` starts from (may be empty)."""
+    return ABLATION_SETTINGS.get(profile, ())
 
 
 def ablation_max_steps(profile: str) -> int | None:

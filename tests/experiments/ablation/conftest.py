@@ -18,14 +18,15 @@ _spec.loader.exec_module(fake)
 
 @functools.lru_cache(maxsize=None)
 def config_defaults(profile: str) -> dict[str, str]:
-    """{dotted key: ``--set`` text} of every key the suites switch, read from the real config
+    """{dotted key: ``--set`` text} of every key the suites switch or set, read from the real config
     of ``profile`` (an override equal to one of these does not change the hash)."""
     from sphpose_cli.config import config_to_dict, load_config
-    from sphpose_cli.experiments.ablation.suites import KEYS, format_value
+    from sphpose_cli.experiments.ablation.suites import ABLATION_SETTINGS, KEYS, format_value
 
     tree = config_to_dict(load_config(profile, None, []))
     out = {}
-    for dotted in KEYS.values():
+    settings = [o.split("=", 1)[0] for sets in ABLATION_SETTINGS.values() for o in sets]
+    for dotted in (*KEYS.values(), *settings):
         node = tree
         for part in dotted.split("."):
             node = node[part]

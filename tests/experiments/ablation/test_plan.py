@@ -80,6 +80,26 @@ def test_step_budget_of_the_profile_reaches_the_key_and_the_train_command(kit):
     assert P.build_plan(["matching"], "mini", Path("d"), 0, be, True, fingerprint="fp").max_steps is None
 
 
+def test_profile_settings_start_every_runs_overrides(kit):
+    """``suites.ABLATION_SETTINGS``: the small suite's runs all start with the profile's cut
+    object phase (and reach ``sphpose train`` as ``--set``); mini's carry only their variant's."""
+    from sphpose_cli.experiments.ablation.runner import train_argv
+    from sphpose_cli.experiments.ablation.suites import ABLATION_SETTINGS
+
+    be = kit.FakeBackend(epochs=13)
+    small = P.build_plan(["matching", "depth"], "small", Path("d"), 0, be, True, fingerprint="fp")
+    pre = ABLATION_SETTINGS["small"]
+    assert "train.object_steps=240" in pre
+    for run in small.runs.values():
+        assert run.train_overrides[:len(pre)] == pre
+        argv = train_argv(small, run, Path("r"), ["sphpose"], resume=False)
+        assert all(argv[i + 1] == o for o, i in zip(pre, [j for j, a in enumerate(argv) if a == "--set"]))
+    plane = small.runs[small.refs[("depth", "plane")].run_key]
+    assert plane.train_overrides[len(pre):] == ("model.use_depth=false",)
+    mini = P.build_plan(["matching"], "mini", Path("d"), 0, be, True, fingerprint="fp")
+    assert all(not set(pre) & set(r.train_overrides) for r in mini.runs.values())
+
+
 def test_data_fingerprint_tracks_the_manifest(tmp_path):
     (tmp_path / "models").mkdir()
     (tmp_path / "models" / "models_info.json").write_text("{}")
