@@ -11,7 +11,7 @@ LAUNCHER ?=
 SLURM_ARGS ?=
 export OMP_NUM_THREADS ?= 2
 
-.PHONY: install test test-slow demo bench ablations clean
+.PHONY: install test test-slow demo small bench ablations clean
 
 # Headless rendering (moderngl over EGL) needs Mesa's EGL; install it where missing (Debian).
 # Without it the renderer falls back to embree ray casting (pip only), so failure is not fatal.
@@ -43,6 +43,10 @@ test-slow: install
 
 demo: install
 	$(PY) scripts/demo.py
+
+# the small profile end to end (~2 h on 2 cores: training 1 h 42 min): render, train, infer, score -> results/small
+small: install
+	$(PY) scripts/demo.py --profile small
 
 bench: install
 	$(PY) scripts/bench.py

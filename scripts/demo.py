@@ -1,4 +1,5 @@
-"""`make demo`: render the mini synthetic set, train, infer, score, draw one overlay.
+"""`make demo`: render the mini synthetic set, train, infer, score, draw one overlay
+(``--profile small``, `make small`: the same on the small set, into runs/small and results/small).
 
 Each step prints its command and wall time and is skipped when its output is already there, so a
 killed demo continues where it stopped (rendering and training resume; inference and scoring
@@ -18,9 +19,13 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT / "datasets" / "synthetic-mini"
+PROFILE = sys.argv[sys.argv.index("--profile") + 1] if "--profile" in sys.argv else "mini"
+if PROFILE not in ("mini", "small"):
+    sys.exit(f"demo: --profile must be mini or small, got {PROFILE!r}")
+DATA = ROOT / "datasets" / f"synthetic-{PROFILE}"
 QUICK_EPOCHS = int(sys.argv[sys.argv.index("--epochs") + 1]) if "--epochs" in sys.argv else None
-_SUFFIX = "demo-quick" if QUICK_EPOCHS else "demo"
+_SUFFIX = ("demo" if PROFILE == "mini" else PROFILE) + ("-quick" if QUICK_EPOCHS else "")
+
 RUN = ROOT / "runs" / _SUFFIX
 RES = ROOT / "results" / _SUFFIX
 PREDS = RES / "predictions.csv"
@@ -28,6 +33,11 @@ ICP = RES / "icp"  # the same run inferred with `--set model.icp=true` (ICP agai
 VERIFIED = RES / "verified"  # the same run, K rotation hypotheses verified against the depth
 HYPOTHESES = 5
 SPHPOSE = [sys.executable, "-m", "sphpose_cli"]
+
+
+def label(extra: str = "") -> str:
+    """The tables' run label: ``sphpose mini + ICP (demo)``, ``sphpose small + ICP``."""
+    return f"sphpose {PROFILE}{extra}" + (" (demo)" if PROFILE == "mini" else "")
 
 
 def _arg(a) -> str:
@@ -93,7 +103,7 @@ def _all_row(table: Path) -> tuple[str, str] | None:
 
 
 def copy_learning_curve() -> None:
-    """The run's ``learning_curve.csv/.png`` into ``results/demo/`` (written atomically)."""
+    """The run's ``learning_curve.csv/.png`` into the results folder (written atomically)."""
     from sphpose_cli.utils.atomic import write_bytes
 
     for name in ("learning_curve.csv", "learning_curve.png"):
@@ -104,14 +114,14 @@ def copy_learning_curve() -> None:
 def steps():
     def prepare():
         if (DATA / "dataset.json").is_file():
-            return "skipped (datasets/synthetic-mini is complete)"
-        sh(["prepare", "synthetic", "--profile", "mini", "--out", DATA])
+            return f"skipped ({DATA.relative_to(ROOT)} is complete)"
+        sh(["prepare", "synthetic", "--profile", PROFILE, "--out", DATA])
 
     def train():
         if training_done():
             copy_learning_curve()
             return f"skipped ({RUN.relative_to(ROOT)} is trained)"
-        sh(["train", "--data", DATA, "--out", RUN, "--profile", "mini", "--resume"]
+        sh(["train", "--data", DATA, "--out", RUN, "--profile", PROFILE, "--resume"]
            + (["--epochs", QUICK_EPOCHS] if QUICK_EPOCHS else []))
         copy_learning_curve()
 
@@ -125,7 +135,7 @@ def steps():
         if newer(RES / "table_ycb.csv", PREDS):
             return "skipped (table is newer than the predictions)"
         sh(["eval", "--data", DATA, "--predictions", PREDS, "--split", "test", "--table", "ycb", "--out", RES,
-            "--name", "sphpose mini (demo)"])
+            "--name", label()])
 
     def icp():
         preds = ICP / "predictions.csv"
@@ -133,7 +143,7 @@ def steps():
             return "skipped (the ICP table is newer than the checkpoint)"
         sh(["infer", "--run", RUN, "--data", DATA, "--split", "test", "--out", preds, "--set", "model.icp=true"])
         sh(["eval", "--data", DATA, "--predictions", preds, "--split", "test", "--table", "ycb", "--out", ICP,
-            "--name", "sphpose mini + ICP (demo)"])
+            "--name", label(" + ICP")])
 
     def verified():
         preds = VERIFIED / "predictions.csv"
@@ -142,7 +152,7 @@ def steps():
         sh(["infer", "--run", RUN, "--data", DATA, "--split", "test", "--out", preds,
             "--set", f"model.hypotheses={HYPOTHESES}", "--set", "model.icp=true"])
         sh(["eval", "--data", DATA, "--predictions", preds, "--split", "test", "--table", "ycb", "--out", VERIFIED,
-            "--name", f"sphpose mini + {HYPOTHESES} hypotheses verified by depth (demo)"])
+            "--name", label(f" + {HYPOTHESES} hypotheses verified by depth")])
 
     def overlay():
         out = RES / "overlay.png"
@@ -154,7 +164,7 @@ def steps():
             "--out", frame_dir])
         shutil.copyfile(frame_dir / "overlay.png", out)
 
-    return [("render the mini synthetic dataset", prepare), ("train the mini profile", train),
+    return [(f"render the {PROFILE} synthetic dataset", prepare), (f"train the {PROFILE} profile", train),
             ("infer the test split", infer), ("score it (YCB-Video table)", evaluate),
             ("the same with ICP refinement (--set model.icp=true)", icp),
             (f"the same with {HYPOTHESES} rotation hypotheses verified by depth", verified),

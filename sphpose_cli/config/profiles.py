@@ -58,10 +58,11 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         "mnist": dict(lmax=6, sphere_epochs=30, flat_epochs=5, n_train=500, n_test=200, s2_channels=8,
                       so3_channels=16, sphere_lr=1e-2, sphere_norm=True, sphere_schedule="onecycle"),
     }),
-    # small: the recipe sized for ~95 minutes of 2 CPU cores on datasets/synthetic-small (issue
-    # #13; measured step times: ~1.0 s an object step with 8 segmentation frames, ~1.4 s an epoch
-    # step with the segmentation on 8 of its 16 frames): 2,000 object steps, then 13 epochs of 188
-    # steps, lr 4e-3 as mini; validated at 5, 15, 30, 60 and 90 training minutes and at the end.
+    # small: the recipe sized for 2 CPU cores on datasets/synthetic-small (issue #13; ~1.2 s an
+    # object step with 8 segmentation frames, ~1.45 s an epoch step with the segmentation on 8 of
+    # its 16 frames): 2,000 object steps, then 13 epochs of 186 steps, lr 4e-3 as mini; validated
+    # at 5, 15, 30, 60 and 90 training minutes and at the end. Measured: 101 training minutes,
+    # 1 h 42 min wall (README, "The small profile"; results/small/).
     "small": _with_recipe({
         # heads at 1/2 resolution (SegConfig.head_stride)
         "seg": dict(_CPU_SEG, dropout=0.1, head_stride=2),

@@ -215,7 +215,7 @@ EPOCH_SCALE: dict[str, float] = {"mini": 0.4, "small": 1 / 30, "paper": 1.0}
 
 
 #: step budget of one ablation training per profile (``train.max_steps``; the LR schedule spans
-#: it). small: 200 steps of its 188-step epochs (2 epochs, the second cut), after the object
+#: it). small: 200 steps of its 186-step epochs (2 epochs, the second cut), after the object
 #: phase of :data:`ABLATION_SETTINGS`; None: whole epochs. ``--max-steps`` overrides.
 ABLATION_MAX_STEPS: dict[str, int | None] = {"mini": None, "small": 200, "paper": None}
 
