@@ -54,7 +54,7 @@ def sh(args: list) -> None:
     print("  $ sphpose " + " ".join(argv), flush=True)
     rc = subprocess.call(SPHPOSE + argv, cwd=ROOT)
     if rc != 0:
-        print(f"demo: step failed (exit {rc}); rerun `make demo` to continue", flush=True)
+        print(f"demo: step failed (exit {rc}); rerun `make {'demo' if PROFILE == 'mini' else PROFILE}` to continue", flush=True)
         sys.exit(rc)
 
 
