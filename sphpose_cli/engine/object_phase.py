@@ -111,17 +111,22 @@ def roll_about_ray(x: torch.Tensor, R_ray: torch.Tensor, R: torch.Tensor, t: tor
     A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1] = c, s, -s, c
     grid = F.affine_grid(A, list(x.shape), align_corners=False)
     x2 = F.grid_sample(x, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
-    Rz = x.new_zeros((N, 3, 3))
-    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
-    M = R_ray @ Rz @ R_ray.transpose(1, 2)
+    M = R_ray @ roll_matrix(theta, x) @ R_ray.transpose(1, 2)
     return x2, M @ R, (M @ t[:, :, None])[:, :, 0]
 
 
+def roll_matrix(theta: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """(N, 3, 3) ``Rz(theta)`` for theta (N,) radians (x towards y; ``like``'s dtype/device): the
+    ray-frame rotation of :func:`roll_about_ray`."""
+    c, s = torch.cos(theta).to(like), torch.sin(theta).to(like)
+    Rz = like.new_zeros((theta.shape[0], 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+    return Rz
+
+
 def roll_vectors(v: torch.Tensor, theta: torch.Tensor) -> torch.Tensor:
-    """Ray-frame vector maps v (N, 3, Z, Z) turned by ``Rz(theta)`` (N,) radians, the rotation
-    :func:`roll_about_ray` applies about each ray (x towards y)."""
-    c, s = torch.cos(theta).to(v)[:, None, None], torch.sin(theta).to(v)[:, None, None]
-    return torch.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1], v[:, 2]], 1)
+    """Ray-frame vector maps v (N, 3, Z, Z) turned by :func:`roll_matrix` ``(theta)``."""
+    return torch.einsum("nij,njhw->nihw", roll_matrix(theta, v), v)
 
 
 def object_phase_losses(model, cache: CropCache, idx: torch.Tensor, theta: torch.Tensor) -> dict:
@@ -170,8 +175,8 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
     (its loss weighted ``loss.w_seg``): the object phase then costs the segmentation little of
     the budget it needs. ``log`` (a :class:`~sphpose_cli.engine.logging.MetricsLog`) receives a
     ``{"event": "object_step", ...}`` record every ``train.log_every`` steps; ``hook(step)``, when
-    given, runs after every step (the trainer's timed validation, which may leave eval mode: the
-    model is put back in training mode after it).
+    given, runs after every step (the trainer's timed validation; it leaves the model in
+    training mode).
     """
     tc = cfg.train
     steps = int(tc.object_steps)
@@ -212,7 +217,6 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
             progress.advance(1, status=f"objects loss {float(out['loss'].detach()):.4f}")
         if hook is not None:
             hook(step)
-            model.train()
 
 
 def object_phase(model, ds, meta, cfg, train_set, progress: Progress | None = None, log=None,

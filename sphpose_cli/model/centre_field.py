@@ -19,6 +19,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from sphpose_cli.model.crops import crop_grid
 from sphpose_cli.model.zoom import DEPTH_CLAMP
 
 # zoom-in crop channels (model/zoom.py): RGB 0–2, mask 3, relative depth 4, validity 5
@@ -39,7 +40,7 @@ def crop_points(x: torch.Tensor, boxes: torch.Tensor, K: torch.Tensor, z_ref: to
         only within ±``DEPTH_CLAMP`` diameters of ``z_ref``).
     """
     Z = x.shape[-1]
-    g = (2 * torch.arange(Z, device=x.device, dtype=x.dtype) + 1) / Z - 1              # crops.crop_maps' grid
+    g = crop_grid(Z, x)
     u = boxes[:, 0, None] + g[None] * boxes[:, 2, None] / 2                            # (N, Z) columns
     v = boxes[:, 1, None] + g[None] * boxes[:, 2, None] / 2                            # (N, Z) rows
     rel = x[:, _REL]

@@ -32,6 +32,12 @@ def mask_boxes(masks: list[np.ndarray], margin: float) -> np.ndarray:
     return out
 
 
+def crop_grid(size: int, like: torch.Tensor) -> torch.Tensor:
+    """(S,) crop coordinates of the S cell centres along one side, in [-1, 1] (``like``'s device
+    and dtype): cell j sits at ``(2 j + 1) / S − 1``, pixel ``c + that · side / 2``."""
+    return (2 * torch.arange(size, device=like.device, dtype=like.dtype) + 1) / size - 1
+
+
 def crop_maps(maps: torch.Tensor, img_idx: torch.Tensor, boxes: torch.Tensor, size: int,
               image_hw: tuple[int, int] | None = None) -> torch.Tensor:
     """Bilinear square crops of per-image maps (one ``grid_sample`` call for all boxes).
@@ -47,7 +53,7 @@ def crop_maps(maps: torch.Tensor, img_idx: torch.Tensor, boxes: torch.Tensor, si
     B, C = maps.shape[:2]
     H, W = image_hw if image_hw is not None else maps.shape[-2:]
     N = boxes.shape[0]
-    t = (2 * torch.arange(size, device=maps.device, dtype=maps.dtype) + 1) / size - 1     # (S,)
+    t = crop_grid(size, maps)                                                               # (S,)
     bx = boxes.to(maps)
     u = bx[:, None, 0] + t[None] * bx[:, None, 2] / 2                                      # (N, S)
     v = bx[:, None, 1] + t[None] * bx[:, None, 2] / 2

@@ -22,6 +22,7 @@ import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
+from sphpose_cli.geometry.camera import project, transform_points
 from sphpose_cli.geometry.torch_rotations import geodesic_angle
 from sphpose_cli.model.sphere.so3grid import grid_rotations
 
@@ -109,11 +110,11 @@ def free_space_violation(model_pts: np.ndarray, R: np.ndarray, t: np.ndarray, de
         side project onto its own visible surface, which lies in front of them, and count
         nothing; an occluder in front costs nothing either. 0 when no point lands on valid depth.
     """
-    p = np.asarray(model_pts, np.float64) @ np.asarray(R, np.float64).T + np.asarray(t, np.float64)
+    p = transform_points(np.asarray(model_pts, np.float64), R, t)
     p = p[p[:, 2] > 1e-6]
     H, W = depth_m.shape
-    u = np.rint(p[:, 0] / p[:, 2] * K[0, 0] + K[0, 2]).astype(np.int64)
-    v = np.rint(p[:, 1] / p[:, 2] * K[1, 1] + K[1, 2]).astype(np.int64)
+    uv = np.rint(project(p, K)).astype(np.int64)
+    u, v = uv[:, 0], uv[:, 1]
     inside = (u >= 0) & (u < W) & (v >= 0) & (v < H)
     d = depth_m[v[inside], u[inside]]
     valid = d > 0
