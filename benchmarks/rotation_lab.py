@@ -9,12 +9,20 @@ symmetry-aware test error of the coarse rotation (overall and per object) every 
 Arguments: config overrides (``key=value``, on top of the mini profile with
 ``model.crop_input=image model.refine=false loss.sym_target=canonical``) and ``lab.secs`` (time
 budget), ``lab.bs`` (crops a step, 64), ``lab.lr`` (AdamW, constant, 2e-3), ``lab.roll`` (1: each
-crop rolled about its centre by a uniform angle, the target with it). Needs
-``datasets/synthetic-mini`` (``make demo`` renders it).
+crop rolled about its centre by a uniform angle, the target with it), ``lab.steps`` (> 0: a step
+budget instead of the time budget) with ``lab.eval_every`` (> 0: evaluate every this many steps
+instead of every 30 s; both make runs beside other work comparable), ``lab.canon`` (1: every
+crop, training and test, then rolled so that its mask's major axis points along +x, the sign
+chosen by the mask's third moment along it: a canonical in-plane angle). Threads:
+``OMP_NUM_THREADS`` (default 2). Needs ``datasets/synthetic-mini`` (``make demo`` renders it).
 """
-import sys, time, math
+import math
+import os
+import sys
+import time
+
 import numpy as np, torch
-torch.set_num_threads(2)
+torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "2")))
 from sphpose_cli.config import load_config
 from sphpose_cli.data.bop import BopDataset
 from sphpose_cli.data.loader import PoseDataset
@@ -26,7 +34,8 @@ from sphpose_cli.model.symmetry import SymmetryGroup, symmetric_angle, symmetric
 
 ov = [a for a in sys.argv[1:] if "=" in a and not a.startswith("lab.")]
 lab = dict(a[4:].split("=") for a in sys.argv[1:] if a.startswith("lab."))
-secs = float(lab.get("secs", 240)); bs = int(lab.get("bs", 64)); lr = float(lab.get("lr", 2e-3))
+secs = float(lab.get("secs", 240)); max_steps = int(lab.get("steps", 0)); eval_every = int(lab.get("eval_every", 0))
+canon = int(lab.get("canon", 0)); bs = int(lab.get("bs", 64)); lr = float(lab.get("lr", 2e-3))
 cfg = load_config("mini", overrides=["model.crop_input=image", "model.refine=false", "loss.sym_target=canonical",
                                      "train.object_steps=0"] + ov)
 ds = BopDataset("datasets/synthetic-mini")
@@ -45,6 +54,32 @@ groups = [SymmetryGroup.from_bop(*meta.symmetries(i)) for i in ids]
 plain = SymmetryGroup.from_bop([], [])
 params = list(net.zoom.parameters()) + list(net.rot_head.parameters())
 opt = torch.optim.AdamW(params, lr=lr, weight_decay=1e-4)
+
+
+def mask_axis(x):
+    """(N,) roll angle (radians, x towards y) of each crop's mask major axis, its direction chosen
+    so that the mask's third moment along it is positive (a full-turn canonical roll)."""
+    m = x[:, 3].clamp(min=0)
+    Z = m.shape[-1]
+    g = (torch.arange(Z, dtype=m.dtype) + 0.5) / Z * 2 - 1
+    yy, xx = torch.meshgrid(g, g, indexing="ij")
+    w = m / m.sum((1, 2), keepdim=True).clamp(min=1e-6)
+    mx, my = (w * xx).sum((1, 2)), (w * yy).sum((1, 2))
+    dx, dy = xx - mx[:, None, None], yy - my[:, None, None]
+    mu20, mu02, mu11 = (w * dx * dx).sum((1, 2)), (w * dy * dy).sum((1, 2)), (w * dx * dy).sum((1, 2))
+    phi = 0.5 * torch.atan2(2 * mu11, mu20 - mu02)
+    proj = dx * torch.cos(phi)[:, None, None] + dy * torch.sin(phi)[:, None, None]
+    skew = (w * proj ** 3).sum((1, 2))
+    return torch.where(skew < 0, phi + math.pi, phi)
+
+
+def canonical(x, R_ray, R, t):
+    """Crops rolled so that their mask axis points along +x (and the pose with them)."""
+    return roll_about_ray(x, R_ray, R, t, -mask_axis(x))
+
+
+if canon:
+    te.x, te.R, te.t = canonical(te.x, R_ray_te, te.R, te.t)
 
 
 def forward(x):
@@ -70,15 +105,18 @@ t0 = time.time(); step = 0; nxt = 0
 rng = np.random.default_rng(0)
 while True:
     el = time.time() - t0
-    if el >= nxt:
+    due = (step % eval_every == 0) if eval_every else el >= nxt
+    if due:
         med, per = evaluate(); print(f"t={el:5.0f}s step {step:5d} median {med:5.1f} {per}", flush=True); nxt += 30
-        if el > secs: break
+        if (el > secs and not max_steps) or (max_steps and step >= max_steps): break
     idx = torch.from_numpy(rng.choice(len(tr), bs, replace=False))
     x, R_gt, R_ray, ci = tr.x[idx], tr.R[idx], R_ray_tr[idx], tr.cls[idx] - 1
     if int(lab.get("roll", 0)):
         th = torch.from_numpy(rng.uniform(-math.pi, math.pi, bs)).float()
         x, R_gt, _ = roll_about_ray(x, R_ray, R_gt, tr.t[idx], th)
+    if canon:
+        x, R_gt, _ = canonical(x, R_ray, R_gt, tr.t[idx])
     R_tg, _, _ = symmetric_targets(R_ray, R_gt, torch.zeros(bs, 3), ci, groups, None)
     loss = net.rot_head.loss(forward(x), R_ray.transpose(1, 2) @ R_tg, None, cfg.loss.sph_soft_sigma_deg)
     opt.zero_grad(); loss.backward(); opt.step(); step += 1
-    if step % 50 == 0: print(f"  step {step} loss {float(loss):.3f} ({(time.time()-t0)/step*1000:.0f} ms/step)", flush=True)
+    if step % 50 == 0: print(f"  step {step} loss {float(loss.detach()):.3f} ({(time.time()-t0)/step*1000:.0f} ms/step)", flush=True)
