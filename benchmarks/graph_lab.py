@@ -20,9 +20,13 @@ Switches (``lab.*``):
   refiner training), instead of the live coarse pose; evaluation always uses the coarse pose.
 - ``fresh``: 1 re-initialises the graph stage (seed 1); 0 continues from the run's weights.
 - ``one_batch``: 1 trains on four fixed test frames (a capacity check: can it fit them?).
+- ``head``: ``kp`` (the keypoint residuals, the Chamfer and keypoint losses) | ``param`` (with
+  ``model.target=parameter``: the graph's pooled parameter head gives one residual pose per
+  object, ``R = R_coarse · R6D(identity + δ)``, ``t = t_coarse + R_coarse · δt · diameter``, trained
+  on the point-matching loss; its composed pose's keypoints stand in for the votes).
 
     OMP_NUM_THREADS=2 .venv/bin/python benchmarks/graph_lab.py RUN data=datasets/synthetic-small \
-        lab.secs=360 lab.frame=coarse lab.pert_deg=15 [section.key=value ...]
+        lab.secs=360 lab.frame=coarse lab.pert_deg=15 [lab.head=param model.target=parameter] [section.key=value ...]
 """
 import sys
 import time
@@ -34,10 +38,12 @@ from scipy.spatial.transform import Rotation
 import sphpose_cli.model.graph.gcn as gcn
 import sphpose_cli.model.graph.point_head as point_head
 import sphpose_cli.model.network as network
+import sphpose_cli.model.object_losses as object_losses
 from sphpose_cli.config import config_from_dict, config_to_dict, parse_override
 from sphpose_cli.data.bop import BopDataset
 from sphpose_cli.data.loader import PoseDataset, collate
 from sphpose_cli.engine.infer import load_run
+from sphpose_cli.geometry.torch_rotations import R_to_rot6d, rot6d_to_R
 from sphpose_cli.model.network import build_model
 from sphpose_cli.model.symmetry import symmetric_targets
 from refine_check import instance_errors  # benchmarks/, the script's own folder
@@ -103,9 +109,25 @@ def main(argv):
             if "field_t" in out:
                 out["field_t"] = t_p
         pose["R"], pose["t"] = out["R_coarse"].detach(), out.get("field_t", out["base_t"]).detach()
+        gt["cls"] = out["cls"] - 1
         return out
 
     model._objects, model.coarse_stage = objects_hook, coarse_hook
+    head_kind = lab.get("head", "kp")
+    if head_kind == "param":
+        with torch.no_grad():
+            model.decoder.param_head[-1].weight.mul_(0.01)
+            model.decoder.param_head[-1].bias.zero_()
+
+        def compose(params, centre):
+            n = params.shape[0]
+            R_c, t_c = pose["R"][:n].to(params), pose["t"][:n].to(params)
+            d = model.diam[gt["cls"][:n]].to(params)
+            eye6 = R_to_rot6d(torch.eye(3, dtype=params.dtype)[None].expand(n, 3, 3))
+            dR = rot6d_to_R(params[:, :6] + eye6)
+            return R_c @ dR, t_c + (R_c @ params[:, 6:9, None])[..., 0] * d[:, None]
+        object_losses.params_to_pose = compose
+        pose["compose"] = compose
     if frame == "coarse":
         plain = gcn.vertex_inputs
 
@@ -141,7 +163,16 @@ def main(argv):
         model.cfg.model.oracle_masks, rows = True, []
         for b in held_out:
             model.predict(b["rgb"], b["depth"], b["K"], b["instances"])
-            rows += instance_errors(model, gt["out"], gt["objs"], b["instances"][0])
+            out = gt["out"]
+            if head_kind == "param":   # the composed pose's keypoints stand in for the votes
+                h = out["heads"]
+                R, t = pose["compose"](h["params"], h["centre"])
+                kp = model.kp_model[gt["cls"]]
+                kp_cam = kp @ R.transpose(1, 2) + t[:, None]
+                d = model.diam[gt["cls"]]
+                h = dict(h, vertices=torch.zeros_like(kp_cam), kp_offsets=(kp_cam / d[:, None, None])[:, None])
+                out = dict(out, heads=h)
+            rows += instance_errors(model, out, gt["objs"], b["instances"][0])
         model.cfg.model.oracle_masks = False
         r = np.array(rows)
         asym = np.array([not meta.symmetric[int(c)] for c in r[:, 0]])
@@ -162,7 +193,8 @@ def main(argv):
         batch = fixed if fixed is not None else collate(
             [train[int(i)] for i in rng.choice(len(train), frames, replace=False)])
         res = model(batch)
-        loss = cfg.loss.w_cd * res["loss_cd"] + cfg.loss.w_kp * res["loss_kp"]
+        loss = (res["loss_param"] if head_kind == "param"
+                else cfg.loss.w_cd * res["loss_cd"] + cfg.loss.w_kp * res["loss_kp"])
         opt.zero_grad()
         loss.backward()
         opt.step()
