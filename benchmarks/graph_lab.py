@@ -46,7 +46,7 @@ from sphpose_cli.engine.infer import load_run
 from sphpose_cli.geometry.torch_rotations import R_to_rot6d, rot6d_to_R
 from sphpose_cli.model.network import build_model
 from sphpose_cli.model.symmetry import symmetric_targets
-from refine_check import instance_errors  # benchmarks/, the script's own folder
+from refine_check import capture_objects, instance_errors  # benchmarks/, the script's own folder
 
 torch.set_num_threads(2)
 GRAPH_PREFIXES = ("decoder.", "point_head.", "context.")
@@ -81,14 +81,8 @@ def main(argv):
     ds = BopDataset(opts.get("data", "datasets/synthetic-mini"))
     train = PoseDataset(ds, ds.split_role("train"), meta, cfg, train=True)
     test = PoseDataset(ds, ds.split_role("test"), meta, cfg, train=False)
-    pose, gt, prng = {}, {}, np.random.default_rng(5)
-
-    objects, coarse = model._objects, model.coarse_stage
-
-    def objects_hook(seg_out, objs, *a, **k):
-        gt["objs"] = objs
-        gt["out"] = objects(seg_out, objs, *a, **k)
-        return gt["out"]
+    pose, prng = {}, np.random.default_rng(5)
+    gt, coarse = capture_objects(model), model.coarse_stage
 
     def coarse_hook(*a, **k):
         out = coarse(*a, **k)
@@ -112,7 +106,7 @@ def main(argv):
         gt["cls"] = out["cls"] - 1
         return out
 
-    model._objects, model.coarse_stage = objects_hook, coarse_hook
+    model.coarse_stage = coarse_hook
     head_kind = lab.get("head", "kp")
     if head_kind == "param":
         with torch.no_grad():
@@ -127,7 +121,6 @@ def main(argv):
             dR = rot6d_to_R(params[:, :6] + eye6)
             return R_c @ dR, t_c + (R_c @ params[:, 6:9, None])[..., 0] * d[:, None]
         object_losses.params_to_pose = compose
-        pose["compose"] = compose
     if frame == "coarse":
         plain = gcn.vertex_inputs
 
@@ -166,7 +159,7 @@ def main(argv):
             out = gt["out"]
             if head_kind == "param":   # the composed pose's keypoints stand in for the votes
                 h = out["heads"]
-                R, t = pose["compose"](h["params"], h["centre"])
+                R, t = compose(h["params"], h["centre"])
                 kp = model.kp_model[gt["cls"]]
                 kp_cam = kp @ R.transpose(1, 2) + t[:, None]
                 d = model.diam[gt["cls"]]

@@ -26,6 +26,20 @@ from sphpose_cli.engine.infer import load_run
 torch.set_num_threads(2)
 
 
+def capture_objects(model) -> dict:
+    """Wrap ``model._objects`` so that every call leaves its ``objs`` (set before the call runs)
+    and its output ``out`` in the returned dict."""
+    seen, inner = {}, model._objects
+
+    def capture(seg_out, objs, *a, **k):
+        seen["objs"] = objs
+        seen["out"] = inner(seg_out, objs, *a, **k)
+        return seen["out"]
+
+    model._objects = capture
+    return seen
+
+
 def instance_errors(model, out: dict, objs: list[dict], instances: list[dict]) -> list[tuple]:
     """Per object of one frame predicted with GT masks: ``(class index, centre error of the
     anchor, of the votes (metres), mean keypoint error of the anchor, of the votes (diameters),
@@ -54,14 +68,7 @@ def main(argv: list[str]) -> None:
         sys.exit(f"{run}: needs a run with model.kp_anchor and the graph stage")
     ds = BopDataset(opts.get("data", "datasets/synthetic-mini"))
     test = PoseDataset(ds, ds.split_role("test"), meta, cfg, train=False)
-    seen = {}
-    inner = model._objects
-
-    def capture(seg_out, objs, *a, **k):
-        seen["out"], seen["objs"] = inner(seg_out, objs, *a, **k), objs
-        return seen["out"]
-
-    model._objects = capture
+    seen = capture_objects(model)
     rows = []
     for i in range(min(int(opts.get("frames", 40)), len(test))):
         b = collate([test[i]])

@@ -28,6 +28,7 @@ from sphpose_cli.data.bop import BopDataset
 from sphpose_cli.data.loader import PoseDataset
 from sphpose_cli.engine.object_phase import build_crop_cache, roll_about_ray
 from sphpose_cli.geometry.torch_rotations import ray_rotation
+from sphpose_cli.model.crops import crop_grid
 from sphpose_cli.model.meta import DatasetMeta
 from sphpose_cli.model.network import build_model
 from sphpose_cli.model.symmetry import SymmetryGroup, symmetric_angle, symmetric_targets
@@ -60,8 +61,7 @@ def mask_axis(x):
     """(N,) roll angle (radians, x towards y) of each crop's mask major axis, its direction chosen
     so that the mask's third moment along it is positive (a full-turn canonical roll)."""
     m = x[:, 3].clamp(min=0)
-    Z = m.shape[-1]
-    g = (torch.arange(Z, dtype=m.dtype) + 0.5) / Z * 2 - 1
+    g = crop_grid(m.shape[-1], m)
     yy, xx = torch.meshgrid(g, g, indexing="ij")
     w = m / m.sum((1, 2), keepdim=True).clamp(min=1e-6)
     mx, my = (w * xx).sum((1, 2)), (w * yy).sum((1, 2))

@@ -21,10 +21,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PROFILE = sys.argv[sys.argv.index("--profile") + 1] if "--profile" in sys.argv else "mini"
 if PROFILE not in ("mini", "small"):
-    sys.exit(f"demo: --profile must be mini or small, got {PROFILE!r}")
+    print(f"demo: --profile must be mini or small, got {PROFILE!r}", file=sys.stderr)
+    sys.exit(2)
 DATA = ROOT / "datasets" / f"synthetic-{PROFILE}"
 QUICK_EPOCHS = int(sys.argv[sys.argv.index("--epochs") + 1]) if "--epochs" in sys.argv else None
-_SUFFIX = ("demo" if PROFILE == "mini" else PROFILE) + ("-quick" if QUICK_EPOCHS else "")
+TARGET = "demo" if PROFILE == "mini" else PROFILE      # its make target and results folder
+_SUFFIX = TARGET + ("-quick" if QUICK_EPOCHS else "")
 
 RUN = ROOT / "runs" / _SUFFIX
 RES = ROOT / "results" / _SUFFIX
@@ -54,7 +56,7 @@ def sh(args: list) -> None:
     print("  $ sphpose " + " ".join(argv), flush=True)
     rc = subprocess.call(SPHPOSE + argv, cwd=ROOT)
     if rc != 0:
-        print(f"demo: step failed (exit {rc}); rerun `make {'demo' if PROFILE == 'mini' else PROFILE}` to continue", flush=True)
+        print(f"demo: step failed (exit {rc}); rerun `make {TARGET}` to continue", flush=True)
         sys.exit(rc)
 
 
