@@ -19,6 +19,8 @@ Switches (``lab.*``):
   rotation of |N(0, pert_deg)| about a random axis and N(0, pert_m) metres per axis (DeepIM-style
   refiner training), instead of the live coarse pose; evaluation always uses the coarse pose.
 - ``fresh``: 1 re-initialises the graph stage (seed 1); 0 continues from the run's weights.
+- ``no_taps``: 1 feeds the graph zeros for its CNN feature maps (its vertex inputs are then the
+  geometric ones and the extras: does it overfit appearance?).
 - ``one_batch``: 1 trains on four fixed test frames (a capacity check: can it fit them?).
 - ``head``: ``kp`` (the keypoint residuals, the Chamfer and keypoint losses) | ``param`` (with
   ``model.target=parameter``: the graph's pooled parameter head gives one residual pose per
@@ -143,6 +145,9 @@ def main(argv):
 
         head.forward = turned
 
+    if int(lab.get("no_taps", 0)):   # the CNN maps read as zeros: geometry (and extras) alone
+        plain_sample = gcn.sample_feature_maps
+        gcn.sample_feature_maps = lambda *a, **k: torch.zeros_like(plain_sample(*a, **k))
     for p in model.parameters():
         p.requires_grad_(False)
     params = [p for n, p in model.named_parameters() if n.startswith(GRAPH_PREFIXES)]

@@ -22,6 +22,7 @@ import torch
 from sphpose_cli.data.bop import BopDataset
 from sphpose_cli.data.loader import PoseDataset, collate
 from sphpose_cli.engine.infer import load_run
+from sphpose_cli.model.graph import points_in_mask
 
 torch.set_num_threads(2)
 
@@ -51,6 +52,9 @@ def instance_errors(model, out: dict, objs: list[dict], instances: list[dict]) -
         kp_gt = kp @ g["R_m2c"].double().T + g["t_m2c"].double()
         kp_anchor = kp @ out["R_coarse"][j].double().T + out.get("field_t", out["base_t"])[j].double()
         votes = heads["vertices"][j].double()[:, None] + heads["kp_offsets"][j].double() * diam
+        voters = torch.as_tensor(points_in_mask(heads["uv"][j].double().numpy(), o["mask"]))
+        if voters.any():     # the vertices that vote in the pipeline (poses.refined_pose)
+            votes = votes[voters]
         kp_voted = votes.median(0).values
         rows.append((ci, float((kp_anchor[-1] - kp_gt[-1]).norm()), float((kp_voted[-1] - kp_gt[-1]).norm()),
                      float((kp_anchor - kp_gt).norm(dim=-1).mean()) / diam,

@@ -47,7 +47,7 @@ SINCE_KEYS = ("data.inplane_rot_deg", "sphere.norm", "model.crop_input", "model.
               "model.kp_anchor", "model.max_graph_instances", "train.seg_frames", "train.object_steps",
               "train.object_seg_frames", "loss.sym_target", "loss.sym_steps", "loss.sph_soft_sigma_deg",
               "seg.in_depth", "loss.seg_dice", "loss.w_trans", "model.base_spatial", "train.val_minutes",
-              "model.centre_field", "loss.w_field")
+              "model.centre_field", "loss.w_field", "model.graph_frame")
 _ALWAYS_WRITTEN = (("model", "crop_size"), ("seg", "widths"), ("train", "epochs"), ("graph", "grid_size"))
 
 #: keys ``sphpose infer --set`` may change on a trained run: read after the weights (masks,

@@ -85,6 +85,14 @@ class ModelConfig(Section):
         crop votes the object's centre through a per-pixel 3D offset field (``model/centre_field.py``;
         ours, issue #13 item 7); the median vote replaces the baseline head's translation as the
         keypoints' anchor (``kp_anchor``). Off (or without depth): the baseline's.
+    graph_frame: what the graph sees of its anchor (ours, issue #13 item 4; needs ``kp_anchor``):
+        ``camera`` (the vertex coordinates about their centroid, camera frame, and the coarse
+        rotation as 6D: the anchor's translation is not an input, so its error cannot be
+        seen) | ``coarse`` (also each level-0 vertex in the coarse pose's object frame,
+        ``R_coarseᵀ (x − t_coarse)``, and its offset to the nearest model surface point
+        there, with the signed point-to-plane distance, all in diameters: the misfit between
+        the observed surface and the coarse-posed model; the keypoint residuals are
+        predicted in that frame and turned by ``R_coarse``).
     """
 
     SECTION = "model"
@@ -120,11 +128,13 @@ class ModelConfig(Section):
     kp_anchor: bool = False
     base_spatial: bool = False
     centre_field: bool = False
+    graph_frame: str = "camera"
 
     def __post_init__(self) -> None:
         k = self.key
         for name, allowed in (("regression", ("graph", "cnn")), ("target", ("keypoints", "parameter")),
-                              ("sampler", SAMPLERS), ("crop_input", ("features", "image"))):
+                              ("sampler", SAMPLERS), ("crop_input", ("features", "image")),
+                              ("graph_frame", ("camera", "coarse"))):
             check.one_of(k(name), getattr(self, name), allowed)
         for name in ("use_sphere", "use_depth", "refine", "icp", "oracle_masks", "coarse_feature",
                      "kp_relative", "t_from_centre", "kp_anchor", "base_spatial", "centre_field"):
@@ -278,6 +288,9 @@ class Config:
         if self.model.centre_field and self.model.crop_input != "image":
             raise check.bad("model.centre_field", "needs model.crop_input=image (the field votes over zoom-in "
                             "crops)", self.model.centre_field)
+        if self.model.graph_frame == "coarse" and not self.model.kp_anchor:
+            raise check.bad("model.graph_frame", "coarse needs model.kp_anchor=true (the frame is the anchor's)",
+                            self.model.graph_frame)
         if self.train.object_steps and self.model.crop_input != "image":
             raise check.bad("train.object_steps", "needs model.crop_input=image (the object phase trains on "
                             "zoom-in crops)", self.train.object_steps)

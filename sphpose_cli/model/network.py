@@ -18,7 +18,9 @@ predicted masks — ``model/masks.py``, or GT for oracle runs — at inference):
    points ⊕ the coarse rotation (6D, detached) ⊕ [global descriptor] ⊕ vertex coordinates →
    GCN with two unpoolings (``model/graph/gcn.py``, or the per-point ``cnn`` head,
    ``graph/point_head.py``) → deformation and keypoint offsets, in object diameters (with
-   ``model.kp_anchor`` residuals to the coarse pose's keypoints); losses ``model/object_losses.py``;
+   ``model.kp_anchor`` residuals to the coarse pose's keypoints; ``model.graph_frame=coarse`` adds
+   each vertex's misfit in the coarse pose's frame, ``graph/anchor_frame.py``); losses
+   ``model/object_losses.py``;
 5. voting (MeanShift) → Kabsch with depth, EPnP+RANSAC without → [ICP] → ``R_m2c, t_m2c``
    (``model/poses.py``); [``model.hypotheses > 1``: the head's top cells verified by depth,
    ``model/hypotheses.py``].
@@ -45,6 +47,7 @@ from sphpose_cli.model.centre_field import CentreField, field_outputs
 from sphpose_cli.model.crops import crop_maps, mask_boxes, uv_to_crop
 from sphpose_cli.model.detection import STAGES, Detection
 from sphpose_cli.model.graph import GraphDecoder, PointHead, build_graph_input, stack_graph_field, vertex_inputs
+from sphpose_cli.model.graph.anchor_frame import ANCHOR_CHANNELS, anchor_misfit, anchored_offsets, surface_tensors
 from sphpose_cli.model.heads import BaselineHead, GlobalContext, baseline_pose, reference_depth
 from sphpose_cli.model.hypotheses import hypothesis_rotations
 from sphpose_cli.model.masks import predicted_masks
@@ -82,9 +85,13 @@ class PoseNet(nn.Module):
         self.field = CentreField(taps[0], max(32, cfg.seg.feat_channels)) if use_field else None
         c_sph = (self.rot_head.out_channels if self.rot_head is not None else 0) + (6 if m.coarse_feature else 0)
         self.context = None
+        # with model.graph_frame=coarse every vertex (and the global descriptor) sees its misfit
+        self.anchor_frame = self.use_graph_stage and m.graph_frame == "coarse"
+        c_frame = ANCHOR_CHANNELS if self.anchor_frame else 0
         if self.use_graph_stage and m.global_feature > 0:
-            self.context = GlobalContext(sum(taps) + 3, 2 * m.global_feature, m.global_feature)
+            self.context = GlobalContext(sum(taps) + 3 + c_frame, 2 * m.global_feature, m.global_feature)
             c_sph += m.global_feature
+        c_sph += c_frame
         self.c_sph = c_sph
         self.decoder = self.point_head = None
         if self.use_graph_stage and m.regression == "graph":
@@ -101,6 +108,9 @@ class PoseNet(nn.Module):
                for i in ids]
         self.register_buffer("loss_pts", torch.tensor(np.stack(pts), dtype=torch.float32))
         self.register_buffer("diam", torch.tensor([meta.diameters_m[i] for i in ids], dtype=torch.float32))
+        if self.anchor_frame:   # the model surface the misfit is measured against (not saved)
+            for name, arr in surface_tensors(meta, ids).items():
+                self.register_buffer(name, arr, persistent=False)
         self.register_buffer("sym", torch.tensor(list(meta.symmetric), dtype=torch.bool))
         # symmetry groups for loss.sym_target (plain attributes, not buffers: the state dict and
         # checkpoints are the same whatever the target)
@@ -176,15 +186,9 @@ class PoseNet(nn.Module):
         tick("sampling_matching")
         head = self.decoder if self.decoder is not None else self.point_head
         heads = head(g_out["taps"], g_out["tap_idx"], (H, W), graphs, sph, xyz_scale=diam, boxes=g_out["tap_boxes"])
-        if m.kp_anchor:
-            # Keypoints anchored on the coarse pose: each vertex's offsets are the head's residual
-            # plus the offsets from the vertex to R_coarse · kp_model + t_coarse (t_coarse: the
-            # centre field's with model.centre_field, else the baseline's; both detached: the
-            # graph corrects the coarse pose, it does not train it).
-            kp_c = self.kp_model[g_out["cls"] - 1] @ g_out["R_coarse"].detach().transpose(1, 2) \
-                + g_out.get("field_t", g_out["base_t"]).detach()[:, None]
-            anchor = (kp_c[:, None] - heads["vertices"].detach()[:, :, None]) / diam[:, None, None, None]
-            heads["kp_offsets"] = heads["kp_offsets"] + anchor
+        if m.kp_anchor:   # residuals to the coarse pose's keypoints (graph/anchor_frame.py)
+            heads["kp_offsets"] = anchored_offsets(heads, self.kp_model[g_out["cls"] - 1], g_out, diam,
+                                                   turn=self.anchor_frame)
         elif m.kp_relative:
             # The head predicts (keypoint − centre) / diameter per vertex; the vertex's own
             # position is subtracted analytically, so a vote is centre + prediction · diameter
@@ -228,7 +232,8 @@ class PoseNet(nn.Module):
     def _vertex_extras(self, out: dict, graphs: list, image_hw: tuple[int, int],
                        diam: torch.Tensor) -> torch.Tensor:
         """Per-vertex inputs beyond the CNN taps, (N, V0, c_sph): spherical features at the assigned
-        samples ⊕ the coarse rotation (6D, detached) ⊕ the global object descriptor."""
+        samples ⊕ the coarse rotation (6D, detached) ⊕ the global object descriptor ⊕ (with
+        ``model.graph_frame=coarse``) the vertices' misfit in the anchor's object frame."""
         m, b_idx = self.cfg.model, out["b"]
         dev, dt = out["boxes"].device, out["boxes"].dtype
         uv = stack_graph_field(graphs, "assigned_uv", dev, dt)
@@ -237,10 +242,16 @@ class PoseNet(nn.Module):
             parts.append(self.rot_head.sample_points(out["rot_out"], uv_to_crop(uv, out["boxes"])).to(dt))
         if m.coarse_feature:
             parts.append(R_to_rot6d(out["R_coarse"].detach())[:, None].expand(-1, uv.shape[1], -1))
+        frame = anchor_misfit(out, stack_graph_field(graphs, "vertices_xyz", dev, dt), self.surf_pts,
+                              self.surf_nrm, diam) if self.anchor_frame else None
         if self.context is not None:
             g_in = vertex_inputs(out["taps"], out["tap_idx"], image_hw, graphs, None, diam, out["tap_boxes"])[0]
+            if frame is not None:
+                g_in = torch.cat([g_in, frame], dim=-1)
             valid = stack_graph_field(graphs, "in_mask", dev)
             parts.append(self.context(g_in, valid)[:, None].expand(-1, uv.shape[1], -1))
+        if frame is not None:
+            parts.append(frame)
         return torch.cat(parts, dim=-1)
 
     def segment(self, rgb: torch.Tensor, depth: torch.Tensor | None) -> dict:

@@ -24,12 +24,14 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: Dice, translation-loss and position-aware baseline fields: mini 9a29529c11a1, small ff7373bab024,
 #: paper 841f9b5779c3. Before the centre field, free-space and clock-validation fields and the small
 #: profile's 95-minute sizing (session 6): mini 756774e7bc77, small 39f61cf70a29, paper 66b6ba767d2e.
-HASHES = {"mini": "ac03599d8761", "small": "02ddb44dd58f", "paper": "01968b221f10"}
+#: Before model.graph_frame (session 8): mini ac03599d8761, small 02ddb44dd58f, paper 01968b221f10.
+HASHES = {"mini": "4613c87cf293", "small": "bce98c460843", "paper": "8cdf83455f67"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
-#: before session 6's fields: mini a4cd3898f1ed, small 7f5fda4fd1a6, paper 66b6ba767d2e)
-OLD_HASHES = {"mini": "f981108375d5", "small": "11dd8184b709", "paper": "01968b221f10"}
+#: before session 6's fields: mini a4cd3898f1ed, small 7f5fda4fd1a6, paper 66b6ba767d2e;
+#: before model.graph_frame: mini f981108375d5, small 11dd8184b709, paper 01968b221f10)
+OLD_HASHES = {"mini": "5bc4094ecf84", "small": "7b98ac694890", "paper": "8cdf83455f67"}
 
 
 #: the CPU profiles' training recipe (issue #13): zoom-in crops of the image through an object CNN,
@@ -60,7 +62,9 @@ NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.h
               "model.base_spatial": False,
               # the centre field, free space in the verification, validation by the clock (issue #13)
               "model.centre_field": False, "loss.w_field": 1.0, "model.hypothesis_free_space": 0.0,
-              "train.val_minutes": []}
+              "train.val_minutes": [],
+              # what the graph sees of its anchor (issue #13, session 8)
+              "model.graph_frame": "camera"}
 #: deliberate changes of the CPU profiles since the golden (issue #13: the training recipe that
 #: learns poses in the demo's budget; docs/network.md, "What our own choices bought")
 PROFILE_CHANGES = {"mini": MINI_RECIPE, "small": SMALL_RECIPE, "paper": {}}

@@ -93,9 +93,16 @@ def test_anchored_keypoints_with_zero_residual_give_the_coarse_pose(tiny):
     cfg = tiny.config(*ZOOM, "model.kp_anchor=true")
     net = build_model(cfg, tiny.meta()).eval()
     assert net.baseline is not None
+    batch = tiny.batch()
+    assert_zero_residual_gives_the_coarse_pose(net, cfg, batch)
+
+
+def assert_zero_residual_gives_the_coarse_pose(net, cfg, batch):
+    """With the decoder's output layer zeroed, the fitted pose of every object of ``batch`` is
+    (R_coarse, t_coarse) (eval mode; ``net`` has ``model.kp_anchor`` and a baseline head)."""
+    net.eval()
     for p in net.decoder.groups[-1][-1].parameters():
         p.data.zero_()
-    batch = tiny.batch()
     objs = _objects(batch)
     depth = batch["depth"][:, 0].numpy()
     with torch.no_grad():
