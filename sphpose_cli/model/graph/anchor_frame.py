@@ -13,7 +13,9 @@ object frame and compared with the model surface there, the misfit an ICP step w
   distance ``|p − q|`` where the model has no normals),
 
 all divided by the object's diameter. A rigid error of the anchor shows as a smooth field of
-such offsets over the visible surface, which the GCN can aggregate into its residual.
+such offsets over the visible surface, for the GCN (and the global descriptor) to aggregate into
+its residual. Measured (docs/network.md, "What the graph sees of its anchor"): in the CPU
+budgets it does not learn to; the profiles keep ``camera``.
 """
 
 from __future__ import annotations
