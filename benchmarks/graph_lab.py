@@ -14,7 +14,9 @@ Switches (``lab.*``):
   camera frame) | ``coarse`` (vertex coordinates in the coarse pose's object frame,
   ``R_coarseᵀ (x − t_coarse)`` in diameters, and the keypoint residuals predicted in that frame
   and turned back by ``R_coarse``: DenseFusion's refiner's normalisation; here the anchor's
-  translation is an input, in the camera frame it is not).
+  translation is an input, in the camera frame it is not). The network's own option
+  ``model.graph_frame=coarse`` (pass it as an override) adds these coordinates and the misfit
+  to the model surface as extra channels instead of replacing the coordinates.
 - ``pert_deg``, ``pert_m``: > 0: in training the anchor is the canonical GT pose perturbed by a
   rotation of |N(0, pert_deg)| about a random axis and N(0, pert_m) metres per axis (DeepIM-style
   refiner training), instead of the live coarse pose; evaluation always uses the coarse pose.
@@ -46,6 +48,7 @@ from sphpose_cli.data.bop import BopDataset
 from sphpose_cli.data.loader import PoseDataset, collate
 from sphpose_cli.engine.infer import load_run
 from sphpose_cli.geometry.torch_rotations import R_to_rot6d, rot6d_to_R
+from sphpose_cli.model.graph.anchor_frame import anchor_pose
 from sphpose_cli.model.network import build_model
 from sphpose_cli.model.symmetry import symmetric_targets
 from refine_check import capture_objects, instance_errors  # benchmarks/, the script's own folder
@@ -104,7 +107,7 @@ def main(argv):
             out["base_t"] = t_p
             if "field_t" in out:
                 out["field_t"] = t_p
-        pose["R"], pose["t"] = out["R_coarse"].detach(), out.get("field_t", out["base_t"]).detach()
+        pose["R"], pose["t"] = anchor_pose(out)
         gt["cls"] = out["cls"] - 1
         return out
 

@@ -23,6 +23,7 @@ from sphpose_cli.data.bop import BopDataset
 from sphpose_cli.data.loader import PoseDataset, collate
 from sphpose_cli.engine.infer import load_run
 from sphpose_cli.model.graph import points_in_mask
+from sphpose_cli.model.graph.anchor_frame import anchor_pose
 
 torch.set_num_threads(2)
 
@@ -50,7 +51,8 @@ def instance_errors(model, out: dict, objs: list[dict], instances: list[dict]) -
         g, ci = gts[o["cls"]], o["cls"] - 1
         kp, diam = model.kp_model[ci].double(), float(model.diam[ci])
         kp_gt = kp @ g["R_m2c"].double().T + g["t_m2c"].double()
-        kp_anchor = kp @ out["R_coarse"][j].double().T + out.get("field_t", out["base_t"])[j].double()
+        R_a, t_a = (x[j].double() for x in anchor_pose(out))
+        kp_anchor = kp @ R_a.T + t_a
         votes = heads["vertices"][j].double()[:, None] + heads["kp_offsets"][j].double() * diam
         voters = torch.as_tensor(points_in_mask(heads["uv"][j].double().numpy(), o["mask"]))
         if voters.any():     # the vertices that vote in the pipeline (poses.refined_pose)

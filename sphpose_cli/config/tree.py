@@ -89,10 +89,11 @@ class ModelConfig(Section):
         ``camera`` (the vertex coordinates about their centroid, camera frame, and the coarse
         rotation as 6D: the anchor's translation is not an input, so its error cannot be
         seen) | ``coarse`` (also each level-0 vertex in the coarse pose's object frame,
-        ``R_coarseᵀ (x − t_coarse)``, and its offset to the nearest model surface point
-        there, with the signed point-to-plane distance, all in diameters: the misfit between
-        the observed surface and the coarse-posed model; the keypoint residuals are
-        predicted in that frame and turned by ``R_coarse``).
+        ``R_coarseᵀ (x − t_coarse)``, and its offset to the nearest camera-facing model
+        surface point there, with the signed point-to-plane distance, all in diameters: the
+        misfit between the observed surface and the coarse-posed model, read per vertex and
+        by the global descriptor; the keypoint residuals are predicted in that frame and
+        turned by ``R_coarse``; ``model/graph/anchor_frame.py``).
     """
 
     SECTION = "model"
