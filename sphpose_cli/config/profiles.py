@@ -40,7 +40,7 @@ def _with_recipe(table: dict) -> dict:
 PROFILE_TABLE: dict[str, dict[str, dict]] = {
     # mini: tuned for `make demo` on 2 CPU cores (docs/network.md, "Profiles"): thin full- and
     # half-resolution decoder stages (they dominated the step time), a global object descriptor,
-    # lr 4e-3, the recipe with 800 object steps (each with 8 segmentation frames), then 7 epochs
+    # lr 4e-3, the recipe with 1,000 object steps (each with 4 segmentation frames; session 9), then 7 epochs
     # of 24 steps.
     "mini": _with_recipe({
         "data": dict(workers=1),
@@ -51,9 +51,10 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         # 10×10 grid (100 → 361 → 1,369 vertices), width 32, one layer per group
         "graph": dict(grid_size=10, num_samples=200, hidden_dim=32, layers_per_group=(1, 1, 1), vote_cap=300,
                       vote_seeds=48),
+        # the object CNN also names the object of each segmentation component (issue #13, session 9)
         "model": dict(crop_size=16, chamfer_points=200, loss_points=200, sampler="stratified",
-                      global_feature=32, mask_depth_band=1.0),
-        "train": dict(epochs=7, lr=4e-3, warmup_steps=20, val_every=7, object_steps=800, object_seg_frames=8),
+                      global_feature=32, mask_depth_band=1.0, crop_classify=True),
+        "train": dict(epochs=7, lr=4e-3, warmup_steps=20, val_every=7, object_steps=1000, object_seg_frames=4),
         # L = 6 with SO3Norm and a one-cycle schedule (issue #13: 0.45 -> 0.9 NR/R at L = 4 without)
         "mnist": dict(lmax=6, sphere_epochs=30, flat_epochs=5, n_train=500, n_test=200, s2_channels=8,
                       so3_channels=16, sphere_lr=1e-2, sphere_norm=True, sphere_schedule="onecycle"),

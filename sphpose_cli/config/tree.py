@@ -94,6 +94,14 @@ class ModelConfig(Section):
         misfit between the observed surface and the coarse-posed model, read per vertex and
         by the global descriptor; the keypoint residuals are predicted in that frame and
         turned by ``R_coarse``; ``model/graph/anchor_frame.py``).
+    crop_classify: the object CNN also says which object its crop shows (ours, issue #13;
+        ignored with ``crop_input=features``; ``model/instances.py``): a class head trained with
+        ``loss.w_cls``, and at inference every connected component of the segmentation is a
+        candidate, assigned to at most one class by the head's and the segmentation's
+        probabilities together.
+        Off: each class's largest component, labelled by the segmentation alone (the paper's).
+    class_seg_weight: with ``crop_classify``, the weight (≥ 0) of the segmentation's log
+        probability beside the class head's in that assignment (0: the head alone decides).
     """
 
     SECTION = "model"
@@ -130,6 +138,8 @@ class ModelConfig(Section):
     base_spatial: bool = False
     centre_field: bool = False
     graph_frame: str = "camera"
+    crop_classify: bool = False
+    class_seg_weight: float = 1.0
 
     def __post_init__(self) -> None:
         k = self.key
@@ -138,7 +148,7 @@ class ModelConfig(Section):
                               ("graph_frame", ("camera", "coarse"))):
             check.one_of(k(name), getattr(self, name), allowed)
         for name in ("use_sphere", "use_depth", "refine", "icp", "oracle_masks", "coarse_feature",
-                     "kp_relative", "t_from_centre", "kp_anchor", "base_spatial", "centre_field"):
+                     "kp_relative", "t_from_centre", "kp_anchor", "base_spatial", "centre_field", "crop_classify"):
             check.flag(k(name), getattr(self, name))
         check.at_least(k("crop_size"), self.crop_size, 4)
         check.at_least(k("crop_margin"), self.crop_margin, 0, integer=False)
@@ -154,6 +164,7 @@ class ModelConfig(Section):
         check.positive(k("hypothesis_nms_cells"), self.hypothesis_nms_cells)
         check.positive(k("hypothesis_inlier_m"), self.hypothesis_inlier_m)
         check.at_least(k("hypothesis_free_space"), self.hypothesis_free_space, 0, integer=False)
+        check.at_least(k("class_seg_weight"), self.class_seg_weight, 0, integer=False)
         if isinstance(self.zoom_widths, list):
             self.zoom_widths = tuple(self.zoom_widths)
         if check.number(k("zoom_size"), self.zoom_size, integer=True) < 16 or self.zoom_size % 8:
@@ -180,6 +191,7 @@ class LossConfig(Section):
         issue #13; 0 = off, the paper's): its point loss mixes the translation with a rotation
         error that stays large for the asymmetric objects, and the keypoints are anchored on it.
     w_field: weight of the centre field's L1 offset loss (diameters; ``model.centre_field``).
+    w_cls: weight of the class head's cross-entropy (nats; ``model.crop_classify``).
     """
 
     SECTION = "loss"
@@ -195,10 +207,11 @@ class LossConfig(Section):
     seg_dice: float = 0.0
     w_trans: float = 0.0
     w_field: float = 1.0
+    w_cls: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("w_seg", "w_sph", "w_cd", "w_kp", "w_param", "sph_soft_sigma_deg", "seg_dice", "w_trans",
-                     "w_field"):
+                     "w_field", "w_cls"):
             check.at_least(self.key(name), getattr(self, name), 0, integer=False)
         check.one_of(self.key("sym_target"), self.sym_target, SYM_TARGETS)
         check.at_least(self.key("sym_steps"), self.sym_steps, 1)

@@ -29,11 +29,9 @@ from sphpose_cli.data.loader import EpochSampler, PoseDataset, make_loader
 from sphpose_cli.engine.schedule import lr_factor
 from sphpose_cli.geometry.torch_rotations import ray_rotation
 from sphpose_cli.model.centre_field import crop_points
-from sphpose_cli.model.crops import mask_boxes
-from sphpose_cli.model.heads import reference_depth
 from sphpose_cli.model.object_losses import object_losses, total_loss
 from sphpose_cli.model.seg_loss import seg_loss
-from sphpose_cli.model.zoom import zoom_inputs
+from sphpose_cli.model.crops import object_geometry
 from sphpose_cli.utils.progress import Progress
 
 
@@ -74,18 +72,12 @@ def build_crop_cache(model, dataset, progress: Progress | None = None) -> CropCa
             progress.advance(1)
         if not insts:
             continue
-        masks = [d["mask"].numpy() for d in insts]
-        boxes = torch.tensor(mask_boxes(masks, m.crop_margin), dtype=torch.float32)
-        cls = torch.tensor([int(d["cls"]) for d in insts])
-        diam = model.diam[cls - 1].cpu()
-        depth = item["depth"][0].numpy() if use_depth else None
-        K = item["K"].float()
-        z_ref = torch.tensor([reference_depth(mk, depth, float(d), float(b[2]), float(K[0, 0]), m.crop_margin)
-                              for mk, d, b in zip(masks, diam.tolist(), boxes)], dtype=torch.float32)
-        mask_t = torch.from_numpy(np.stack(masks)).float()[:, None]
-        x = zoom_inputs(item["rgb"][None], item["depth"][None] if use_depth else None, mask_t,
-                        torch.zeros(len(insts), dtype=torch.long), boxes, m.zoom_size, z_ref, diam)
-        for k, v in (("x", x), ("boxes", boxes), ("K", K.expand(len(insts), 3, 3)), ("z_ref", z_ref),
+        objs = [dict(b=0, cls=int(d["cls"]), mask=d["mask"].numpy()) for d in insts]
+        depth = item["depth"][:1].numpy() if use_depth else None
+        geo = object_geometry(objs, item["K"].float()[None], depth, model.diam.cpu(), m.crop_margin, item["rgb"], True)
+        x = model.object_crops(geo, item["rgb"][None], depth)
+        boxes, K, z_ref, cls = geo["boxes"], geo["K"], geo["z_ref"], geo["cls"]
+        for k, v in (("x", x), ("boxes", boxes), ("K", K), ("z_ref", z_ref),
                      ("cls", cls), ("R", torch.stack([d["R_m2c"] for d in insts]).float()),
                      ("t", torch.stack([d["t_m2c"] for d in insts]).float())):
             parts[k].append(v)
@@ -183,7 +175,7 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
     n_seg = int(tc.object_seg_frames) if train_set is not None else 0
     train_seg = ("seg",) if n_seg else ()
     params = [p for name, p in model.named_parameters()
-              if name.split(".")[0] in ("zoom", "rot_head", "baseline", "field") + train_seg and p.requires_grad]
+              if name.split(".")[0] in ("zoom", "rot_head", "baseline", "field", "classifier") + train_seg and p.requires_grad]
     frames = _seg_batches(train_set, n_seg, seed) if n_seg else None
     opt = torch.optim.AdamW(params, lr=tc.lr, weight_decay=tc.weight_decay)
     warm = max(1, steps // 20)

@@ -13,6 +13,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from sphpose_cli.model.heads import reference_depth
+
 
 def mask_boxes(masks: list[np.ndarray], margin: float) -> np.ndarray:
     """Square crop boxes around masks.
@@ -100,3 +102,30 @@ def grid_sample_per_image(maps: torch.Tensor, img_idx: torch.Tensor, grid: torch
 def uv_to_crop(uv: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
     """Pixels (N, P, 2) → crop coordinates (N, P, 2) of boxes (N, 3)."""
     return (uv - boxes[:, None, :2]) / (boxes[:, None, 2:3] / 2)
+
+
+def object_geometry(objs: list[dict], K: torch.Tensor, depth_np, diam_table: torch.Tensor, margin: float,
+                    like: torch.Tensor, with_z_ref: bool) -> dict:
+    """The crop geometry of N objects.
+
+    Args:
+        objs: dicts with ``b`` (image index), ``cls`` (1-based), ``mask`` (H, W) bool; K: (B, 3, 3);
+        depth_np: (B, H, W) metres (0 invalid) or None; diam_table: (J,) metres per class − 1;
+        margin: the crop margin (``model.crop_margin``); like: a tensor giving device and dtype;
+        with_z_ref: compute the reference depth (:func:`~sphpose_cli.model.heads.reference_depth`).
+    Returns:
+        dict ``b``, ``cls`` (N,) long, ``mask`` (N, 1, H, W) float, ``boxes`` (N, 3) pixels,
+        ``K`` (N, 3, 3), ``diam`` (N,) metres, ``z_ref`` (N,) metres or None.
+    """
+    dev, dt = like.device, like.dtype
+    masks_np = [o["mask"] for o in objs]
+    geo = dict(b=torch.tensor([o["b"] for o in objs], device=dev), cls=torch.tensor([o["cls"] for o in objs], device=dev),
+               boxes=torch.tensor(mask_boxes(masks_np, margin), dtype=dt, device=dev),
+               mask=torch.from_numpy(np.stack(masks_np)).to(dev, dt)[:, None], z_ref=None)
+    geo["K"], geo["diam"] = K[geo["b"]].to(dt), diam_table[geo["cls"] - 1]
+    if with_z_ref:
+        geo["z_ref"] = torch.tensor([reference_depth(o["mask"], None if depth_np is None else depth_np[o["b"]], float(d),
+                                                     float(bx[2]), float(k[0, 0]), margin)
+                                     for o, d, bx, k in zip(objs, geo["diam"].tolist(), geo["boxes"], geo["K"])],
+                                    device=dev, dtype=dt)
+    return geo

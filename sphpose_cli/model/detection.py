@@ -14,7 +14,8 @@ STAGES = ("segmentation", "spherical", "sampling_matching", "gcn", "voting_fitti
 class Detection:
     """One detected object: pose, coarse rotation, mask and stage timings.
 
-    obj_id: BOP id; score: mean class probability on the mask (1.0 for oracle masks);
+    obj_id: BOP id; score: mean class probability on the mask (1.0 for oracle masks; with the
+    class head, ``model.crop_classify``, the posterior of its class assignment);
     R_m2c (3, 3), t_m2c (3,) metres; R_coarse (3, 3) the rotation head's (or baseline's) coarse
     rotation; mask (H, W) bool; timings: seconds per stage (:data:`STAGES`): ``segmentation``
     is the image's (shared by its detections), the others are this object's share.

@@ -1,5 +1,5 @@
-"""Object masks from the segmentation (inference): per class its largest connected component,
-optionally trimmed to the pixels whose depth agrees with the object."""
+"""Object masks from the segmentation (inference): its connected components, per class the
+largest, optionally trimmed to the pixels whose depth agrees with the object."""
 
 from __future__ import annotations
 
@@ -28,34 +28,51 @@ def depth_consistent_mask(mask: np.ndarray, depth_m: np.ndarray, band_m: float, 
     return keep if keep.sum() >= min_px else mask
 
 
-def masks_from_logits(logits: torch.Tensor, min_px: int) -> list[list[tuple[int, np.ndarray, float]]]:
-    """Object masks from segmentation logits: per class its largest connected component.
+def components_from_logits(logits: torch.Tensor, min_px: int) -> list[list[tuple[int, np.ndarray, np.ndarray]]]:
+    """Every connected component (4-connected) of every object class's argmax region.
 
     Args:
-        logits: (B, N+1, H, W). min_px: components smaller than this are dropped.
+        logits: (B, J+1, H, W) segmentation logits (class 0 = background); min_px: smaller
+            components are dropped.
     Returns:
-        per image a list of ``(cls, mask (H, W) bool, score)``, score = mean class probability
-        over the mask.
+        per image a list of ``(cls, mask (H, W) bool, p_seg (J,) float)``, largest first:
+        the component's argmax class (1-based) and its mean probability of each object class.
     """
     prob = logits.softmax(dim=1)
     label = prob.argmax(dim=1).cpu().numpy()
     prob_np = prob.cpu().numpy()
     out = []
     for b in range(label.shape[0]):
-        dets = []
+        cands = []
         for c in np.unique(label[b]):
             if c == 0:
                 continue
             comp, n = ndimage.label(label[b] == c)
-            if n == 0:
-                continue
-            sizes = np.bincount(comp.ravel())[1:]
-            k = int(np.argmax(sizes)) + 1
-            if sizes[k - 1] < min_px:
-                continue
-            m = comp == k
-            dets.append((int(c), m, float(prob_np[b, c][m].mean())))
-        out.append(dets)
+            sizes = np.bincount(comp.ravel(), minlength=n + 1)
+            for k in range(1, n + 1):
+                if sizes[k] >= max(min_px, 1):
+                    m = comp == k
+                    cands.append((int(c), m, prob_np[b][1:][:, m].mean(axis=1)))
+        cands.sort(key=lambda x: -int(x[1].sum()))
+        out.append(cands)
+    return out
+
+
+def masks_from_logits(logits: torch.Tensor, min_px: int) -> list[list[tuple[int, np.ndarray, float]]]:
+    """Object masks from segmentation logits: per class its largest connected component (the paper's rule).
+
+    Args:
+        logits: (B, N+1, H, W). min_px: components smaller than this are dropped.
+    Returns:
+        per image a list of ``(cls, mask (H, W) bool, score)`` by class, score = mean class
+        probability over the mask.
+    """
+    out = []
+    for cands in components_from_logits(logits, min_px):
+        best: dict[int, tuple[int, np.ndarray, float]] = {}
+        for c, m, p_seg in cands:                      # largest first
+            best.setdefault(c, (c, m, float(p_seg[c - 1])))
+        out.append([best[c] for c in sorted(best)])
     return out
 
 

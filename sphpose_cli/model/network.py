@@ -44,13 +44,13 @@ from sphpose_cli.config import Config
 from sphpose_cli.errors import SphposeError
 from sphpose_cli.geometry.torch_rotations import R_to_rot6d, ray_rotation
 from sphpose_cli.model.centre_field import CentreField, field_outputs
-from sphpose_cli.model.crops import crop_maps, mask_boxes, uv_to_crop
+from sphpose_cli.model.crops import crop_maps, object_geometry, uv_to_crop
 from sphpose_cli.model.detection import STAGES, Detection
 from sphpose_cli.model.graph import GraphDecoder, PointHead, build_graph_input, stack_graph_field, vertex_inputs
 from sphpose_cli.model.graph.anchor_frame import ANCHOR_CHANNELS, anchor_misfit, anchored_offsets, surface_tensors
-from sphpose_cli.model.heads import BaselineHead, GlobalContext, baseline_pose, reference_depth
+from sphpose_cli.model.heads import BaselineHead, GlobalContext, baseline_pose
 from sphpose_cli.model.hypotheses import hypothesis_rotations
-from sphpose_cli.model.masks import predicted_masks
+from sphpose_cli.model.instances import CropClassifier, as_bool_mask, image_objects
 from sphpose_cli.model.meta import DatasetMeta
 from sphpose_cli.model.poses import final_pose
 from sphpose_cli.model.seg_loss import seg_loss
@@ -77,6 +77,9 @@ class PoseNet(nn.Module):
         taps = self.zoom.channels if self.zoom is not None else self.seg.tap_channels
         c_crop = (taps[0] if self.zoom is not None else cfg.seg.feat_channels) + 1
         self.rot_head = build_rotation_head(cfg.sphere, c_crop) if m.use_sphere else None
+        # which object a zoom-in crop shows (model/instances.py): re-labels the segmentation's masks
+        self.classifier = CropClassifier(c_crop, meta.num_classes - 1) if m.crop_classify and self.zoom is not None \
+            else None
         self.use_graph_stage = m.refine and not (m.regression == "cnn" and m.target == "parameter")
         need_base = (not m.use_sphere) or (not m.refine) or (m.regression == "cnn" and m.target == "parameter") \
             or (m.kp_anchor and self.use_graph_stage)
@@ -126,6 +129,10 @@ class PoseNet(nn.Module):
         the object CNN over zoom-in crops."""
         return self.zoom is not None
 
+    @property
+    def _needs_z_ref(self) -> bool:
+        return self.baseline is not None or self.zoom is not None
+
     # ------------------------------------------------------------------ shared object stage
     def _objects(self, seg_out: dict, objs: list[dict], K: torch.Tensor, depth_np, rng, timer=None,
                  rgb: torch.Tensor | None = None, n_graph: int | None = None) -> dict:
@@ -141,32 +148,19 @@ class PoseNet(nn.Module):
         """
         tick = timer or (lambda name: None)
         m = self.cfg.model
-        feat = seg_out["feat"]
         logits = seg_out["logits"]
         H, W = logits.shape[-2:]  # the image's size (feat may be at 1/seg.head_stride)
-        dev = logits.device
-        b_idx = torch.tensor([o["b"] for o in objs], device=dev)
-        cls = torch.tensor([o["cls"] for o in objs], device=dev)
-        masks_np = [o["mask"] for o in objs]
-        boxes = torch.tensor(mask_boxes(masks_np, m.crop_margin), dtype=logits.dtype, device=dev)
-        Kn = K[b_idx].to(logits.dtype)
-        mask_t = torch.from_numpy(np.stack(masks_np)).to(dev, logits.dtype)[:, None]
-        own = torch.arange(len(objs), device=dev)
-        diam = self.diam[cls - 1]
         use_d = depth_np is not None and m.use_depth
-        z_ref = None
-        if self.baseline is not None or self.zoom is not None:
-            z_ref = torch.tensor([reference_depth(o["mask"], depth_np[o["b"]] if use_d else None, float(d),
-                                                  float(bx[2]), float(k[0, 0]), m.crop_margin)
-                                  for o, d, bx, k in zip(objs, diam.tolist(), boxes, Kn)], device=dev, dtype=logits.dtype)
+        geo = object_geometry(objs, K, depth_np if use_d else None, self.diam, m.crop_margin, logits, self._needs_z_ref)
+        b_idx, cls, boxes, Kn, diam, z_ref = (geo[k] for k in ("b", "cls", "boxes", "K", "diam", "z_ref"))
+        own = torch.arange(len(objs), device=logits.device)
         if self.zoom is not None:
-            depth_t = torch.from_numpy(depth_np)[:, None].to(dev, logits.dtype) if use_d else None
-            x_zoom = zoom_inputs(rgb, depth_t, mask_t, b_idx, boxes, m.zoom_size, z_ref, diam)
+            x_zoom = self.object_crops(geo, rgb, depth_np if use_d else None)
             taps, crop = self.zoom_stage(x_zoom)
             tap_idx, tap_boxes = own, boxes
         else:
-            crop = torch.cat([crop_maps(feat, b_idx, boxes, m.crop_size, (H, W)),
-                              crop_maps(mask_t, own, boxes, m.crop_size)], 1)
+            crop = torch.cat([crop_maps(seg_out["feat"], b_idx, boxes, m.crop_size, (H, W)),
+                              crop_maps(geo["mask"], own, boxes, m.crop_size)], 1)
             taps, tap_idx, tap_boxes = seg_out["taps"], b_idx, None
         out = self.coarse_stage(crop, boxes, Kn, cls, z_ref)
         out.update(b=b_idx, taps=taps, tap_idx=tap_idx, tap_boxes=tap_boxes)
@@ -199,6 +193,19 @@ class PoseNet(nn.Module):
         tick("gcn")
         return out
 
+    def object_crops(self, geo: dict, rgb: torch.Tensor, depth_np) -> torch.Tensor:
+        """The objects' zoom-in crops (N, 6, Z, Z) (``model/zoom.py``) for ``crops.object_geometry``'s ``geo``."""
+        depth_t = None if depth_np is None else torch.from_numpy(depth_np)[:, None].to(rgb.device, rgb.dtype)
+        return zoom_inputs(rgb, depth_t, geo["mask"], geo["b"], geo["boxes"], self.cfg.model.zoom_size,
+                           geo["z_ref"], geo["diam"])
+
+    @torch.no_grad()
+    def class_probs(self, objs: list[dict], rgb: torch.Tensor, depth_np, K: torch.Tensor) -> np.ndarray:
+        """(N, J) the class head's probabilities for N candidate objects (dicts: b, cls, mask;
+        ``cls`` sets the diameter the crop's depth is scaled by); ``depth_np`` (B, H, W) or None."""
+        geo = object_geometry(objs, K, depth_np, self.diam, self.cfg.model.crop_margin, rgb, self._needs_z_ref)
+        return self.classifier(self.zoom_stage(self.object_crops(geo, rgb, depth_np))[1]).softmax(-1).cpu().numpy()
+
     def zoom_stage(self, x: torch.Tensor) -> tuple[list[torch.Tensor], torch.Tensor]:
         """Object CNN over zoom-in crops ``x`` (N, 6, Z, Z) (``model/zoom.py``) → (its maps, the
         rotation head's input: the stride-4 map ⊕ the crop's mask averaged to that size)."""
@@ -219,6 +226,8 @@ class PoseNet(nn.Module):
         """
         R_ray = ray_rotation(boxes[:, :2], K)
         out = {"boxes": boxes, "R_ray": R_ray, "cls": cls, "K": K}
+        if self.classifier is not None:
+            out["cls_logits"] = self.classifier(crop)
         if self.rot_head is not None:
             rot = self.rot_head(crop)
             out["rot_out"] = rot
@@ -275,9 +284,9 @@ class PoseNet(nn.Module):
         seg_out = self.segment(rgb[:n_seg], None if depth_in is None else depth_in[:n_seg].to(rgb.device))
         loss_seg = seg_loss(seg_out["logits"], batch["label"][:n_seg].to(rgb.device), w.seg_dice)
         zero = seg_out["logits"].sum() * 0.0
-        objs = [dict(b=b, cls=int(inst["cls"]), obj_id=int(inst["obj_id"]), mask=_np_mask(inst["mask"]),
+        objs = [dict(b=b, cls=int(inst["cls"]), obj_id=int(inst["obj_id"]), mask=as_bool_mask(inst["mask"]),
                      R=inst["R_m2c"], t=inst["t_m2c"])
-                for b, lst in enumerate(batch["instances"]) for inst in lst if _np_mask(inst["mask"]).any()]
+                for b, lst in enumerate(batch["instances"]) for inst in lst if as_bool_mask(inst["mask"]).any()]
         seed = int(torch.randint(0, 2 ** 31 - 1, (1,)).item())
         rng = np.random.default_rng(seed)
         if m.max_train_instances and len(objs) > m.max_train_instances:
@@ -324,15 +333,7 @@ class PoseNet(nn.Module):
         cfg, m = self.cfg, self.cfg.model
         t0 = time.perf_counter()
         seg_out = self.segment(rgb, depth)
-        if m.oracle_masks and gt_instances is not None:
-            per_img = [[(int(d["cls"]), _np_mask(d["mask"]), 1.0) for d in lst if _np_mask(d["mask"]).any()]
-                       for lst in gt_instances]
-        else:
-            trim = depth is not None and m.use_depth and m.mask_depth_band > 0
-            band = {c: m.mask_depth_band * self.meta.diameters_m[self.meta.obj_of(c)]
-                    for c in range(1, self.meta.num_classes)} if trim else None
-            per_img = predicted_masks(seg_out["logits"], m.min_mask_px,
-                                      depth[:, 0].cpu().numpy() if trim else None, band)
+        per_img = image_objects(self, seg_out, rgb, depth, K, gt_instances)
         t_seg = time.perf_counter() - t0
         objs = [dict(b=b, cls=c, mask=mk, score=s) for b, lst in enumerate(per_img) for c, mk, s in lst]
         results: list[list[Detection]] = [[] for _ in range(rgb.shape[0])]
@@ -385,10 +386,6 @@ def _first(out: dict, n: int, per_object_taps: bool) -> dict:
         else:
             res[k] = v
     return res
-
-
-def _np_mask(mask) -> np.ndarray:
-    return mask.detach().cpu().numpy().astype(bool) if isinstance(mask, torch.Tensor) else np.asarray(mask, bool)
 
 
 def build_model(cfg: Config, meta: DatasetMeta) -> PoseNet:

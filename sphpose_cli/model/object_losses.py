@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 from sphpose_cli.model.centre_field import field_loss
 from sphpose_cli.model.graph import (chamfer_distance, keypoint_offset_targets, kp_offset_l1_loss, params_to_pose,
@@ -34,7 +35,8 @@ def object_losses(net, out: dict, objs: list[dict], rng) -> dict:
     parameter losses keep the GT pose (both are symmetric in the object's surface / ADD-S).
     With ``loss.w_trans`` > 0 and a baseline head, ``loss_trans`` is the L1 error of its
     translation, (|dx| + |dy| + |dz|) / diameter, averaged over the objects. With the centre
-    field (``out["field"]``), ``loss_field`` is its offsets' L1 error to the GT centre."""
+    field (``out["field"]``), ``loss_field`` is its offsets' L1 error to the GT centre. With the
+    class head (``out["cls_logits"]``), ``loss_cls`` is its cross-entropy to the objects' classes."""
     m, w = net.cfg.model, net.cfg.loss
     dev, dt = out["boxes"].device, out["boxes"].dtype
     R_gt = torch.stack([torch.as_tensor(o["R"]) for o in objs]).to(dev, dt)
@@ -45,6 +47,8 @@ def object_losses(net, out: dict, objs: list[dict], rng) -> dict:
     if net.sym_groups is not None:
         R_tg, t_tg, orbit = symmetric_targets(out["R_ray"], R_gt, t_gt, ci, net.sym_groups, net.sym_members)
     res = {}
+    if "cls_logits" in out:
+        res["loss_cls"] = F.cross_entropy(out["cls_logits"], ci)
     if net.rot_head is not None:
         R_allo = out["R_ray"].transpose(1, 2) @ R_tg
         if orbit is None and w.sph_soft_sigma_deg <= 0:

@@ -24,7 +24,7 @@ TINY = ["seg.widths=8,8,16,16", "seg.psp_channels=16", "seg.psp_bins=1,2", "seg.
         "model.crop_input=features", "model.kp_anchor=false", "data.inplane_rot_deg=0", "sphere.norm=false",
         "loss.sym_target=none", "model.max_graph_instances=0", "model.max_train_instances=16",
         "train.object_steps=0", "loss.w_sph=0.2", "train.batch_size=8", "seg.in_depth=false",
-        "loss.seg_dice=0", "loss.w_trans=0", "model.base_spatial=false"]
+        "loss.seg_dice=0", "loss.w_trans=0", "model.base_spatial=false", "model.crop_classify=false"]
 
 
 def tiny_config(*extra: str):

@@ -15,7 +15,8 @@ from sphpose_cli.geometry.torch_rotations import ray_rotation
 from sphpose_cli.model.centre_field import crop_points, field_centre, field_loss
 from sphpose_cli.model.crops import mask_boxes
 from sphpose_cli.model.heads import reference_depth
-from sphpose_cli.model.network import _np_mask, build_model
+from sphpose_cli.model.instances import as_bool_mask
+from sphpose_cli.model.network import build_model
 from sphpose_cli.model.zoom import zoom_inputs
 
 ZOOM = ["model.crop_input=image", "model.zoom_size=16", "model.zoom_widths=4,6,8", "model.kp_anchor=true"]
@@ -102,7 +103,7 @@ def test_rolled_points_match_the_points_of_the_rolled_crop():
 
 
 def _objs(batch):
-    return [dict(b=b, cls=int(i["cls"]), obj_id=int(i["obj_id"]), mask=_np_mask(i["mask"]), R=i["R_m2c"],
+    return [dict(b=b, cls=int(i["cls"]), obj_id=int(i["obj_id"]), mask=as_bool_mask(i["mask"]), R=i["R_m2c"],
                  t=i["t_m2c"]) for b, lst in enumerate(batch["instances"]) for i in lst]
 
 

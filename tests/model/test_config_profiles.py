@@ -25,13 +25,16 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: paper 841f9b5779c3. Before the centre field, free-space and clock-validation fields and the small
 #: profile's 95-minute sizing (session 6): mini 756774e7bc77, small 39f61cf70a29, paper 66b6ba767d2e.
 #: Before model.graph_frame (session 8): mini ac03599d8761, small 02ddb44dd58f, paper 01968b221f10.
-HASHES = {"mini": "4613c87cf293", "small": "bce98c460843", "paper": "8cdf83455f67"}
+#: Before the class head and the mini profile's 1,000 object steps with 4 segmentation frames
+#: (session 9): mini 4613c87cf293, small bce98c460843, paper 8cdf83455f67.
+HASHES = {"mini": "5d401b6badc5", "small": "773474e21b30", "paper": "01ac4da2cd22"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
 #: before session 6's fields: mini a4cd3898f1ed, small 7f5fda4fd1a6, paper 66b6ba767d2e;
-#: before model.graph_frame: mini f981108375d5, small 11dd8184b709, paper 01968b221f10)
-OLD_HASHES = {"mini": "5bc4094ecf84", "small": "7b98ac694890", "paper": "8cdf83455f67"}
+#: before model.graph_frame: mini f981108375d5, small 11dd8184b709, paper 01968b221f10;
+#: before the class head: mini 5bc4094ecf84, small 7b98ac694890, paper 8cdf83455f67)
+OLD_HASHES = {"mini": "383aa4f00a82", "small": "3a5376227945", "paper": "01ac4da2cd22"}
 
 
 #: the CPU profiles' training recipe (issue #13): zoom-in crops of the image through an object CNN,
@@ -41,8 +44,8 @@ _RECIPE = {"data.inplane_rot_deg": 180.0, "sphere.norm": True, "model.crop_input
            "loss.sym_target": "canonical", "loss.w_sph": 1.0, "model.max_train_instances": 64,
            "model.max_graph_instances": 8, "train.batch_size": 16,
            "seg.in_depth": True, "loss.seg_dice": 1.0, "model.base_spatial": True, "loss.w_trans": 1.0}
-MINI_RECIPE = {**_RECIPE, "train.object_steps": 800, "train.object_seg_frames": 8, "train.epochs": 7,
-               "train.val_every": 7}
+MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 1000, "train.object_seg_frames": 4,
+               "train.epochs": 7, "train.val_every": 7}
 SMALL_RECIPE = {**_RECIPE, "train.object_steps": 2000, "train.object_seg_frames": 8, "train.epochs": 13,
                 "train.lr": 0.004, "train.seg_frames": 8, "train.val_every": 0,
                 "train.val_minutes": [5.0, 15.0, 30.0, 60.0, 90.0]}
@@ -64,7 +67,9 @@ NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.h
               "model.centre_field": False, "loss.w_field": 1.0, "model.hypothesis_free_space": 0.0,
               "train.val_minutes": [],
               # what the graph sees of its anchor (issue #13, session 8)
-              "model.graph_frame": "camera"}
+              "model.graph_frame": "camera",
+              # which object a mask is: the object CNN's class head (issue #13, session 9)
+              "model.crop_classify": False, "model.class_seg_weight": 1.0, "loss.w_cls": 1.0}
 #: deliberate changes of the CPU profiles since the golden (issue #13: the training recipe that
 #: learns poses in the demo's budget; docs/network.md, "What our own choices bought")
 PROFILE_CHANGES = {"mini": MINI_RECIPE, "small": SMALL_RECIPE, "paper": {}}

@@ -8,7 +8,8 @@ import pytest
 import torch
 
 from sphpose_cli.geometry.rotations import is_rotation
-from sphpose_cli.model.network import STAGES, _np_mask, build_model
+from sphpose_cli.model.instances import as_bool_mask
+from sphpose_cli.model.network import STAGES, build_model
 
 VARIANTS = {
     "paper": [],
@@ -135,7 +136,7 @@ def test_object_stage_of_n_objects_equals_each_object_alone(tiny, extra, monkeyp
     torch.manual_seed(0)
     net = build_model(tiny.config(*extra), tiny.meta()).eval()
     batch = tiny.batch()
-    objs = [dict(b=b, cls=int(i["cls"]), mask=_np_mask(i["mask"])) for b, lst in enumerate(batch["instances"])
+    objs = [dict(b=b, cls=int(i["cls"]), mask=as_bool_mask(i["mask"])) for b, lst in enumerate(batch["instances"])
             for i in lst]
     depth = batch["depth"][:, 0].numpy()
     with torch.no_grad():

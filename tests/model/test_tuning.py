@@ -12,7 +12,8 @@ from sphpose_cli.model.crops import grid_sample_per_image
 from sphpose_cli.model.graph import meanshift_mode
 from sphpose_cli.model.graph.voting import meanshift_modes
 from sphpose_cli.model.heads import GlobalContext
-from sphpose_cli.model.network import _np_mask, build_model
+from sphpose_cli.model.instances import as_bool_mask
+from sphpose_cli.model.network import build_model
 from sphpose_cli.model.poses import final_pose
 
 
@@ -62,7 +63,7 @@ def test_kp_relative_votes_are_centre_plus_the_raw_output(tiny):
     for rel in (True, False):
         torch.manual_seed(0)
         net = build_model(tiny.config(f"model.kp_relative={rel}"), tiny.meta()).eval()
-        objs = [dict(b=b, cls=int(i["cls"]), mask=_np_mask(i["mask"])) for b, lst in enumerate(batch["instances"])
+        objs = [dict(b=b, cls=int(i["cls"]), mask=as_bool_mask(i["mask"])) for b, lst in enumerate(batch["instances"])
                 for i in lst]
         with torch.no_grad():
             out = net._objects(net.seg(batch["rgb"]), objs, batch["K"], batch["depth"][:, 0].numpy(),
@@ -82,7 +83,7 @@ def _gt_pose_through_fit(tiny, extra):
     torch.manual_seed(0)
     net = build_model(tiny.config(*extra), tiny.meta()).eval()
     batch = tiny.batch(seed=3)
-    objs = [dict(b=b, cls=int(i["cls"]), obj_id=int(i["obj_id"]), mask=_np_mask(i["mask"]), R=i["R_m2c"],
+    objs = [dict(b=b, cls=int(i["cls"]), obj_id=int(i["obj_id"]), mask=as_bool_mask(i["mask"]), R=i["R_m2c"],
                  t=i["t_m2c"]) for b, lst in enumerate(batch["instances"]) for i in lst]
     depth_np = batch["depth"][:, 0].numpy()
     with torch.no_grad():

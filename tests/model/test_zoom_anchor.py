@@ -10,7 +10,8 @@ import torch
 from sphpose_cli.experiments.ablation.suites import VARIANTS, variant_overrides
 from sphpose_cli.model.crops import crop_maps, mask_boxes
 from sphpose_cli.model.graph.sampling import sample_feature_maps
-from sphpose_cli.model.network import _np_mask, build_model
+from sphpose_cli.model.instances import as_bool_mask
+from sphpose_cli.model.network import build_model
 from sphpose_cli.model.poses import refined_pose
 from sphpose_cli.model.zoom import ZOOM_CHANNELS, ZoomCNN, zoom_inputs
 
@@ -18,7 +19,7 @@ ZOOM = ["model.crop_input=image", "model.zoom_size=16", "model.zoom_widths=4,6,8
 
 
 def _objects(batch):
-    return [dict(b=b, cls=int(i["cls"]), mask=_np_mask(i["mask"])) for b, lst in enumerate(batch["instances"])
+    return [dict(b=b, cls=int(i["cls"]), mask=as_bool_mask(i["mask"])) for b, lst in enumerate(batch["instances"])
             for i in lst]
 
 
@@ -123,7 +124,7 @@ def test_translation_loss_is_the_baselines_centre_l1_in_diameters(tiny):
 
     torch.manual_seed(0)
     batch = tiny.batch()
-    objs = [dict(b=b, cls=int(i["cls"]), obj_id=int(i["obj_id"]), mask=_np_mask(i["mask"]), R=i["R_m2c"], t=i["t_m2c"])
+    objs = [dict(b=b, cls=int(i["cls"]), obj_id=int(i["obj_id"]), mask=as_bool_mask(i["mask"]), R=i["R_m2c"], t=i["t_m2c"])
             for b, lst in enumerate(batch["instances"]) for i in lst]
     for w, present in ((0.0, False), (0.5, True)):
         net = build_model(tiny.config(*ZOOM, "model.kp_anchor=true", f"loss.w_trans={w}"), tiny.meta())

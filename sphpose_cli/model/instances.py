@@ -1,0 +1,130 @@
+"""The objects of an image at inference: masks from the segmentation, and (``model.crop_classify``;
+ours, issue #13) which object each of them is, asked of the object CNN.
+
+At 160 × 120 the segmentation CNN tells objects apart mostly by colour: the mini set's red foam
+brick and red mug, or its yellow print box and yellow drill, swap labels whole (docs/network.md,
+"Which object a mask is"). The zoom-in crop of the component shows its shape at 64², so the
+object CNN gets a class head (:class:`CropClassifier`, trained on the GT crops with a CE,
+``loss.w_cls``), and at inference:
+
+1. candidates: every connected component of every class's argmax region with at least
+   ``model.min_mask_px`` pixels (:func:`components_from_logits`; the paper's rule keeps only
+   each class's largest);
+2. each candidate's crop through the object CNN and the class head: ``p_crop`` (n, J);
+3. one instance per class (the datasets' single-instance convention): the Hungarian assignment
+   of candidates to classes (or to none) by ``log p_crop + model.class_seg_weight · log p_seg``
+   (``p_seg``: the candidate's mean segmentation probability of each class), relative to the
+   candidate's best class and weighted by its pixels (:func:`assign_classes`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn as nn
+from scipy.optimize import linear_sum_assignment
+
+from sphpose_cli.model.masks import components_from_logits, depth_consistent_mask, predicted_masks
+
+#: a candidate is given a class only if that class's likelihood is at least this fraction of its
+#: best class's (below it the assignment would merely fill an unclaimed class with a fragment)
+MIN_POSTERIOR = 0.05
+_LOG_FLOOR = 1e-6
+
+
+class CropClassifier(nn.Module):
+    """Which object a zoom-in crop shows, from the object CNN's stride-4 map.
+
+    ``forward(crop (N, C + 1, S, S)) -> (N, J)`` logits over the J objects (class index − 1):
+    ``crop`` is the rotation head's input (the map ⊕ the crop's mask in its last channel); the
+    map's mean over the mask and its maximum over the crop, through a 2-layer MLP.
+
+    Args:
+        c_in: C + 1, the crop's channels; n_obj: J; hidden: the MLP's width.
+    """
+
+    def __init__(self, c_in: int, n_obj: int, hidden: int = 64):
+        super().__init__()
+        self.mlp = nn.Sequential(nn.Linear(2 * (c_in - 1), hidden), nn.ReLU(inplace=True), nn.Linear(hidden, n_obj))
+
+    def forward(self, crop: torch.Tensor) -> torch.Tensor:
+        f, m = crop[:, :-1], crop[:, -1:]
+        w = m / m.sum((2, 3), keepdim=True).clamp_min(1e-6)
+        return self.mlp(torch.cat([(f * w).sum((2, 3)), f.amax((2, 3))], 1))
+
+
+def assign_classes(p_crop: np.ndarray, p_seg: np.ndarray, seg_weight: float,
+                   sizes: np.ndarray | None = None) -> list[tuple[int, int, float]]:
+    """Candidates to classes, one candidate per class at most, a candidate possibly to none.
+
+    Each candidate's score for class c is ``s = log p_crop + seg_weight · log p_seg``, taken
+    relative to its best class and weighted by its size: every pixel of a component casts the
+    component's log-likelihood ratio, so a 40-pixel fragment cannot take a class from the
+    2,000-pixel object it broke off. Leaving a candidate unassigned scores
+    ``size · log MIN_POSTERIOR`` (a class whose likelihood is below MIN_POSTERIOR times the
+    candidate's best is never given). The assignment maximising the total is the Hungarian
+    one over the classes plus one "none" column per candidate.
+
+    Args:
+        p_crop: (n, J) the class head's probabilities; p_seg: (n, J) the segmentation's mean
+            probabilities (each row need not sum to 1: the background takes the rest);
+            seg_weight: w ≥ 0; sizes: (n,) pixels (None: all equal).
+    Returns:
+        ``(candidate index, cls (1-based), posterior)`` for the assigned candidates, by index;
+        posterior: the softmax of ``s`` over the classes at the assigned one.
+    """
+    n, J = p_crop.shape
+    if n == 0:
+        return []
+    score = np.log(np.maximum(p_crop, _LOG_FLOOR)) + seg_weight * np.log(np.maximum(p_seg, _LOG_FLOOR))
+    rel = score - score.max(1, keepdims=True)
+    post = np.exp(rel) / np.exp(rel).sum(1, keepdims=True)
+    w = np.ones(n) if sizes is None else np.asarray(sizes, float)
+    gain = np.concatenate([w[:, None] * rel, np.repeat(w[:, None] * np.log(MIN_POSTERIOR), n, axis=1)], axis=1)
+    rows, cols = linear_sum_assignment(-gain)
+    return sorted((int(k), int(j) + 1, float(post[k, j])) for k, j in zip(rows, cols) if j < J)
+
+
+def image_objects(net, seg_out: dict, rgb: torch.Tensor, depth: torch.Tensor | None, K: torch.Tensor,
+                  gt_instances: list | None = None) -> list[list[tuple[int, np.ndarray, float]]]:
+    """The objects of a batch for :meth:`PoseNet.predict`: per image ``(cls, mask (H, W) bool,
+    score)``. GT masks with ``model.oracle_masks`` (score 1); else the segmentation's masks, each
+    class's largest component (score: its mean class probability) or, with a class head,
+    the assigned candidates (score: the posterior); with depth and ``model.mask_depth_band``,
+    each mask trimmed to the depth of its object (:func:`depth_consistent_mask`).
+
+    Args:
+        net: the :class:`~sphpose_cli.model.network.PoseNet`; seg_out: its segmentation's outputs;
+        rgb (B, 3, H, W); depth (B, 1, H, W) metres or None; K (B, 3, 3).
+    """
+    m, meta = net.cfg.model, net.meta
+    if m.oracle_masks and gt_instances is not None:
+        return [[(int(d["cls"]), as_bool_mask(d["mask"]), 1.0) for d in lst if as_bool_mask(d["mask"]).any()]
+                for lst in gt_instances]
+    trim = depth is not None and m.use_depth and m.mask_depth_band > 0
+    depth_np = depth[:, 0].cpu().numpy() if depth is not None else None
+    band = {c: m.mask_depth_band * meta.diameters_m[meta.obj_of(c)] for c in range(1, meta.num_classes)}
+    if net.classifier is None:
+        return predicted_masks(seg_out["logits"], m.min_mask_px, depth_np if trim else None, band if trim else None)
+    per_img = components_from_logits(seg_out["logits"], m.min_mask_px)
+    cands = [dict(b=b, cls=c, mask=mk) for b, lst in enumerate(per_img) for c, mk, _ in lst]
+    out: list[list[tuple[int, np.ndarray, float]]] = [[] for _ in per_img]
+    if not cands:
+        return out
+    p_crop = net.class_probs(cands, rgb, depth_np if depth is not None and m.use_depth else None, K)
+    start = 0
+    for b, lst in enumerate(per_img):
+        p_seg = np.stack([p for _, _, p in lst]) if lst else np.zeros((0, meta.num_classes - 1))
+        sizes = np.array([int(mk.sum()) for _, mk, _ in lst])
+        for k, c, post in assign_classes(p_crop[start:start + len(lst)], p_seg, m.class_seg_weight, sizes):
+            mk = depth_consistent_mask(lst[k][1], depth_np[b], band[c], m.min_mask_px) if trim else lst[k][1]
+            if mk.any():
+                out[b].append((c, mk, post))
+        out[b].sort(key=lambda x: x[0])
+        start += len(lst)
+    return out
+
+
+def as_bool_mask(mask) -> np.ndarray:
+    """A mask (tensor or array-like, (H, W)) as a numpy bool array."""
+    return mask.detach().cpu().numpy().astype(bool) if isinstance(mask, torch.Tensor) else np.asarray(mask, bool)
