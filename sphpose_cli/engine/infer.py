@@ -365,7 +365,9 @@ def run_infer(run_dir: str | Path, out: str | Path, rgb: str | Path | None = Non
         check_output_file(out)
         loaded = load_run(run_dir, device=device, overrides=overrides)
         with removed_on_error(Path(out).parent):  # a folder made for the CSV goes when writing fails
-            res = infer_split(loaded, Path(data), split, Path(out), oracle_masks=oracle_masks, progress=progress)
+            # --oracle-masks and --set model.oracle_masks=true alike: the GT instances go to the model
+            res = infer_split(loaded, Path(data), split, Path(out), oracle_masks=bool(loaded.cfg.model.oracle_masks),
+                              progress=progress)
         return InferResult("split", Path(out), frames=res["frames"], rows=res["rows"], mean_s=res["mean_s"])
     Kmat = parse_K(K) if isinstance(K, str) else np.asarray(K, np.float64)
     check_output_dir(out)

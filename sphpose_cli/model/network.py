@@ -3,7 +3,8 @@
 This module only assembles: each step below is one batched function of its own module, called
 once for the N objects of a batch (leading N). Per image: segmentation CNN → (N+1)-class
 logits, per-pixel features, multi-scale taps. Per object (GT visible masks at training,
-predicted masks — ``model/masks.py``, or GT for oracle runs — at inference):
+predicted masks — ``model/masks.py``; with ``model.crop_classify`` every component, named by the
+object CNN's class head, ``model/instances.py``; or GT for oracle runs — at inference):
 
 1. crop the per-pixel features ⊕ the mask to ``crop_size²`` around the mask (``model/crops.py``),
    or (``model.crop_input=image``) crop RGB + mask + depth from the image at ``zoom_size²`` and run

@@ -59,7 +59,7 @@ class ScriptedNet(ToyPoseNet):
     reached the network: per image one detection per object with R = rotation about z by
     0.1·obj_id, t = (0.01·obj_id, mean of the non-zero depth in metres (-1 without depth), fx),
     and score 0.75 when ``model.icp`` is on at predict time, else 0.25, plus 0.01 per
-    ``model.hypotheses`` beyond one."""
+    ``model.hypotheses`` beyond one, plus 0.001 when it was given the GT instances (oracle masks)."""
 
     def __init__(self, cfg, meta):
         super().__init__(cfg, meta)
@@ -67,7 +67,8 @@ class ScriptedNet(ToyPoseNet):
 
     @torch.no_grad()
     def predict(self, rgb, depth, K, gt_instances=None):
-        score = (0.75 if self.cfg.model.icp else 0.25) + 0.01 * (self.cfg.model.hypotheses - 1)
+        score = (0.75 if self.cfg.model.icp else 0.25) + 0.01 * (self.cfg.model.hypotheses - 1) \
+            + (0.001 if gt_instances is not None else 0.0)
         out = []
         for b in range(rgb.shape[0]):
             z = float(depth[b][depth[b] > 0].mean()) if depth is not None else -1.0
@@ -225,12 +226,18 @@ def test_infer_set_takes_inference_keys_only(trained, toy_data, tmp_path, script
     base = ["infer", "--run", str(trained), "--data", str(toy_data), "--out", str(out), "--oracle-masks"]
     r = runner.invoke(app, base + ["--set", "model.icp=true", "--set", "graph.vote_cap=50"])
     assert r.exit_code == 0, r.output
-    assert [p.score for p in read_bop_csv(out)] == [0.75] * 6  # the network saw model.icp = true
+    assert [p.score for p in read_bop_csv(out)] == pytest.approx([0.751] * 6)  # saw model.icp = true, GT masks
     out.unlink()
     r = runner.invoke(app, base + ["--set", "model.hypotheses=3", "--set", "model.icp=true"])
     assert r.exit_code == 0, r.output
-    assert [p.score for p in read_bop_csv(out)] == pytest.approx([0.77] * 6)  # saw hypotheses = 3
+    assert [p.score for p in read_bop_csv(out)] == pytest.approx([0.771] * 6)  # saw hypotheses = 3
     out.unlink()
+    # --set model.oracle_masks=true hands the GT instances to the network as --oracle-masks does
+    for extra, want in ((["--set", "model.oracle_masks=true"], 0.251), ([], 0.25)):
+        r = runner.invoke(app, base[:-1] + extra)
+        assert r.exit_code == 0, r.output
+        assert [p.score for p in read_bop_csv(out)] == pytest.approx([want] * 6)
+        out.unlink()
     text = _err(runner.invoke(app, base + ["--set", "model.hypotheses=0"]))
     assert "model.hypotheses must be >= 1" in text
     text = _err(runner.invoke(app, base + ["--set", "sphere.grid=60"]))
