@@ -55,8 +55,9 @@ def main(argv: list[str]) -> None:
                 other.append(int(np.argmax(votes)) not in (0, c))
     ious, other = np.array(ious), np.array(other)
     low = ious < 0.5
-    print(f"{run} {ds.root.name}/{split} rule={rule or 'the run'} {opts}: {len(ious)} instances, median IoU {np.median(ious):.3f}, "
-          f"< 0.5: {low.mean():.3f} ({low.sum()}; {int((low & other).sum())} mostly labelled as another object)")
+    print(f"{run} {ds.root.name}/{split} rule={rule or 'the run'} {opts}: {len(ious)} instances, "
+          f"median IoU {np.median(ious):.3f}, < 0.5: {low.mean():.3f} ({low.sum()}; {int((low & other).sum())} "
+          "mostly labelled as another object)")
 
 
 if __name__ == "__main__":

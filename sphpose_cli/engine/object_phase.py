@@ -156,6 +156,10 @@ def _seg_batches(train_set, n: int, seed: int):
         epoch += 1
 
 
+#: the network's modules the object phase trains (beside the segmentation with object_seg_frames)
+OBJECT_BRANCHES = ("zoom", "rot_head", "baseline", "field", "classifier")
+
+
 def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress | None = None,
                      log=None, train_set=None, hook=None) -> None:
     """``cfg.train.object_steps`` AdamW steps of the object branches on ``cache`` (in place).
@@ -175,7 +179,7 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
     n_seg = int(tc.object_seg_frames) if train_set is not None else 0
     train_seg = ("seg",) if n_seg else ()
     params = [p for name, p in model.named_parameters()
-              if name.split(".")[0] in ("zoom", "rot_head", "baseline", "field", "classifier") + train_seg and p.requires_grad]
+              if name.split(".")[0] in OBJECT_BRANCHES + train_seg and p.requires_grad]
     frames = _seg_batches(train_set, n_seg, seed) if n_seg else None
     opt = torch.optim.AdamW(params, lr=tc.lr, weight_decay=tc.weight_decay)
     warm = max(1, steps // 20)

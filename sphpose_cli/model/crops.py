@@ -119,13 +119,14 @@ def object_geometry(objs: list[dict], K: torch.Tensor, depth_np, diam_table: tor
     """
     dev, dt = like.device, like.dtype
     masks_np = [o["mask"] for o in objs]
-    geo = dict(b=torch.tensor([o["b"] for o in objs], device=dev), cls=torch.tensor([o["cls"] for o in objs], device=dev),
+    geo = dict(b=torch.tensor([o["b"] for o in objs], device=dev),
+               cls=torch.tensor([o["cls"] for o in objs], device=dev),
                boxes=torch.tensor(mask_boxes(masks_np, margin), dtype=dt, device=dev),
                mask=torch.from_numpy(np.stack(masks_np)).to(dev, dt)[:, None], z_ref=None)
     geo["K"], geo["diam"] = K[geo["b"]].to(dt), diam_table[geo["cls"] - 1]
     if with_z_ref:
-        geo["z_ref"] = torch.tensor([reference_depth(o["mask"], None if depth_np is None else depth_np[o["b"]], float(d),
-                                                     float(bx[2]), float(k[0, 0]), margin)
+        geo["z_ref"] = torch.tensor([reference_depth(o["mask"], None if depth_np is None else depth_np[o["b"]],
+                                                     float(d), float(bx[2]), float(k[0, 0]), margin)
                                      for o, d, bx, k in zip(objs, geo["diam"].tolist(), geo["boxes"], geo["K"])],
                                     device=dev, dtype=dt)
     return geo

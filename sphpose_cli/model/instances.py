@@ -28,7 +28,7 @@ from sphpose_cli.model.masks import components_from_logits, depth_consistent_mas
 
 #: a candidate is given a class only if that class's likelihood is at least this fraction of its
 #: best class's (below it the assignment would merely fill an unclaimed class with a fragment)
-MIN_POSTERIOR = 0.05
+MIN_LIKELIHOOD_RATIO = 0.05
 _LOG_FLOOR = 1e-6
 
 
@@ -61,7 +61,7 @@ def assign_classes(p_crop: np.ndarray, p_seg: np.ndarray, seg_weight: float,
     relative to its best class and weighted by its size: every pixel of a component casts the
     component's log-likelihood ratio, so a 40-pixel fragment cannot take a class from the
     2,000-pixel object it broke off. Leaving a candidate unassigned scores
-    ``size · log MIN_POSTERIOR`` (a class whose likelihood is below MIN_POSTERIOR times the
+    ``size · log MIN_LIKELIHOOD_RATIO`` (a class whose likelihood is below that ratio of the
     candidate's best is never given). The assignment maximising the total is the Hungarian
     one over the classes plus one "none" column per candidate.
 
@@ -80,7 +80,8 @@ def assign_classes(p_crop: np.ndarray, p_seg: np.ndarray, seg_weight: float,
     rel = score - score.max(1, keepdims=True)
     post = np.exp(rel) / np.exp(rel).sum(1, keepdims=True)
     w = np.ones(n) if sizes is None else np.asarray(sizes, float)
-    gain = np.concatenate([w[:, None] * rel, np.repeat(w[:, None] * np.log(MIN_POSTERIOR), n, axis=1)], axis=1)
+    none = np.repeat(w[:, None] * np.log(MIN_LIKELIHOOD_RATIO), n, axis=1)
+    gain = np.concatenate([w[:, None] * rel, none], axis=1)
     rows, cols = linear_sum_assignment(-gain)
     return sorted((int(k), int(j) + 1, float(post[k, j])) for k, j in zip(rows, cols) if j < J)
 

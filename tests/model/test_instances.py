@@ -12,9 +12,9 @@ import torch
 
 from sphpose_cli.engine.object_phase import CropCache, object_phase_losses, run_object_phase
 from sphpose_cli.model.crops import object_geometry
-from sphpose_cli.model.instances import (MIN_POSTERIOR, CropClassifier, as_bool_mask, assign_classes,
-                                         components_from_logits, image_objects)
-from sphpose_cli.model.masks import predicted_masks
+from sphpose_cli.model.instances import (MIN_LIKELIHOOD_RATIO, CropClassifier, as_bool_mask, assign_classes,
+                                         image_objects)
+from sphpose_cli.model.masks import components_from_logits, predicted_masks
 from sphpose_cli.model.network import build_model
 
 ZOOM = ["model.crop_input=image", "model.zoom_size=16", "model.zoom_widths=4,6,8", "model.crop_classify=true"]
@@ -53,12 +53,12 @@ def test_assignment_hand_computed():
     # with the segmentation's weight high enough, its label wins
     assert [c for _, c, _ in assign_classes(np.array([[0.9, 0.1]]), np.array([[0.1, 0.8]]), 3.0)] == [2]
     # two candidates claim class 1: the better-explained keeps it; the other is given class 2
-    # while that class's likelihood is >= MIN_POSTERIOR of its best (.3·.1 / (.7·.5) = 0.086)
+    # while that class's likelihood is >= MIN_LIKELIHOOD_RATIO of its best (.3·.1 / (.7·.5) = 0.086)
     p_seg = np.array([[0.5, 0.1], [0.5, 0.1]])
     keep = assign_classes(np.array([[0.95, 0.05], [0.7, 0.3]]), p_seg, 1.0)
     assert [(k, c) for k, c, _ in keep] == [(0, 1), (1, 2)]
-    assert keep[1][2] == pytest.approx(1 / (1 + 0.7 * 0.5 / (0.3 * 0.1))) and keep[1][2] > MIN_POSTERIOR
-    # .1·.1 / (.9·.5) = 0.022 < MIN_POSTERIOR: the second is left out; the larger keeps class 1
+    assert keep[1][2] == pytest.approx(1 / (1 + 0.7 * 0.5 / (0.3 * 0.1))) and keep[1][2] > MIN_LIKELIHOOD_RATIO
+    # .1·.1 / (.9·.5) = 0.022 < MIN_LIKELIHOOD_RATIO: the second is left out; the larger keeps class 1
     keep = assign_classes(np.array([[0.95, 0.05], [0.9, 0.1]]), p_seg, 1.0, sizes=np.array([100, 50]))
     assert [(k, c) for k, c, _ in keep] == [(0, 1)]
     assert [(k, c) for k, c, _ in assign_classes(np.array([[0.95, 0.05], [0.9, 0.1]]), p_seg, 1.0,
