@@ -303,9 +303,10 @@ def run_meshes(run: LoadedRun) -> dict | None:
         return None
 
 
-def infer_split(run: LoadedRun, data: Path, split: str, out_csv: Path, oracle_masks: bool = False,
-                progress: Progress | None = None) -> dict:
-    """Predict every frame of a split into a BOP CSV; returns {frames, rows, mean_s}."""
+def infer_split(run: LoadedRun, data: Path, split: str, out_csv: Path, progress: Progress | None = None) -> dict:
+    """Predict every frame of a split into a BOP CSV; returns {frames, rows, mean_s}. The GT
+    instances reach the network when the run's config says ``model.oracle_masks``
+    (``--oracle-masks`` or ``--set model.oracle_masks=true``)."""
     from sphpose_cli.data.bop import BopDataset
     from sphpose_cli.data.loader import PoseDataset, split_frames
     from sphpose_cli.engine.checkpoint import check_compatible, dataset_signature
@@ -318,8 +319,8 @@ def infer_split(run: LoadedRun, data: Path, split: str, out_csv: Path, oracle_ma
         raise SphposeError(f"{ds.root}: split {split!r} holds no frames")
     dataset = PoseDataset(ds, [split], run.meta, run.cfg, train=False, frames=frames)
     use_depth = bool(getattr(run.cfg.model, "use_depth", True))
-    preds = predict_frames(run.model, dataset, run.device, oracle_masks=oracle_masks, use_depth=use_depth,
-                           progress=progress)
+    preds = predict_frames(run.model, dataset, run.device, oracle_masks=bool(run.cfg.model.oracle_masks),
+                           use_depth=use_depth, progress=progress)
     rows = write_predictions_csv(out_csv, preds)
     return {"frames": len(preds), "rows": rows, "mean_s": float(np.mean([p.seconds for p in preds]))}
 
@@ -365,9 +366,7 @@ def run_infer(run_dir: str | Path, out: str | Path, rgb: str | Path | None = Non
         check_output_file(out)
         loaded = load_run(run_dir, device=device, overrides=overrides)
         with removed_on_error(Path(out).parent):  # a folder made for the CSV goes when writing fails
-            # --oracle-masks and --set model.oracle_masks=true alike: the GT instances go to the model
-            res = infer_split(loaded, Path(data), split, Path(out), oracle_masks=bool(loaded.cfg.model.oracle_masks),
-                              progress=progress)
+            res = infer_split(loaded, Path(data), split, Path(out), progress=progress)
         return InferResult("split", Path(out), frames=res["frames"], rows=res["rows"], mean_s=res["mean_s"])
     Kmat = parse_K(K) if isinstance(K, str) else np.asarray(K, np.float64)
     check_output_dir(out)

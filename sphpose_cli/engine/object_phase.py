@@ -29,9 +29,9 @@ from sphpose_cli.data.loader import EpochSampler, PoseDataset, make_loader
 from sphpose_cli.engine.schedule import lr_factor
 from sphpose_cli.geometry.torch_rotations import ray_rotation
 from sphpose_cli.model.centre_field import crop_points
+from sphpose_cli.model.crops import object_geometry
 from sphpose_cli.model.object_losses import object_losses, total_loss
 from sphpose_cli.model.seg_loss import seg_loss
-from sphpose_cli.model.crops import object_geometry
 from sphpose_cli.utils.progress import Progress
 
 

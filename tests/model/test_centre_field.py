@@ -13,8 +13,7 @@ from sphpose_cli.errors import SphposeError
 from sphpose_cli.engine.object_phase import CropCache, object_phase_losses, roll_about_ray, roll_vectors
 from sphpose_cli.geometry.torch_rotations import ray_rotation
 from sphpose_cli.model.centre_field import crop_points, field_centre, field_loss
-from sphpose_cli.model.crops import mask_boxes
-from sphpose_cli.model.heads import reference_depth
+from sphpose_cli.model.crops import object_geometry
 from sphpose_cli.model.instances import as_bool_mask
 from sphpose_cli.model.network import build_model
 from sphpose_cli.model.zoom import zoom_inputs
@@ -107,6 +106,14 @@ def _objs(batch):
                  t=i["t_m2c"]) for b, lst in enumerate(batch["instances"]) for i in lst]
 
 
+def crop_cache(net, batch) -> CropCache:
+    """The object phase's cache of ``batch``'s GT crops, as ``build_crop_cache`` makes it."""
+    objs, depth = _objs(batch), batch["depth"][:, 0].numpy()
+    geo = object_geometry(objs, batch["K"], depth, net.diam, net.cfg.model.crop_margin, batch["rgb"], True)
+    return CropCache(net.object_crops(geo, batch["rgb"], depth), geo["boxes"], geo["K"], geo["z_ref"], geo["cls"],
+                     torch.stack([o["R"] for o in objs]).float(), torch.stack([o["t"] for o in objs]).float())
+
+
 def test_network_field_trains_and_anchors_the_keypoints(tiny):
     """With ``model.centre_field`` the object stage adds the field, its loss reaches the field's
     and the object CNN's parameters, and the keypoints' anchor is the field's translation; off,
@@ -136,19 +143,7 @@ def test_object_phase_trains_the_field(tiny):
     torch.manual_seed(0)
     net = build_model(tiny.config(*ZOOM, "model.centre_field=true"), tiny.meta())
     batch = tiny.batch()
-    objs = _objs(batch)
-    x, boxes, K, z_ref, cls, R, t = [], [], [], [], [], [], []
-    for o in objs:
-        bx = torch.tensor(mask_boxes([o["mask"]], 0.15), dtype=torch.float32)
-        d = float(net.diam[o["cls"] - 1])
-        dep = batch["depth"][o["b"], 0].numpy()
-        zr = torch.tensor([reference_depth(o["mask"], dep, d, float(bx[0, 2]), float(batch["K"][o["b"], 0, 0]), 0.15)])
-        x.append(zoom_inputs(batch["rgb"][o["b"]][None], batch["depth"][o["b"]][None],
-                             torch.from_numpy(o["mask"]).float()[None, None], torch.zeros(1, dtype=torch.long), bx, 16,
-                             zr, torch.tensor([d])))
-        boxes.append(bx), K.append(batch["K"][o["b"]][None]), z_ref.append(zr), cls.append(torch.tensor([o["cls"]]))
-        R.append(o["R"][None].float()), t.append(o["t"][None].float())
-    cache = CropCache(*(torch.cat(v) for v in (x, boxes, K, z_ref, cls, R, t)))
+    cache = crop_cache(net, batch)
     idx = torch.arange(len(cache))
     out = object_phase_losses(net, cache, idx, torch.full((len(cache),), 0.4))
     assert "loss_field" in out and float(out["loss_field"].detach()) > 0

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 import torch
 
-from sphpose_cli.engine.object_phase import CropCache, object_phase_losses, run_object_phase
-from sphpose_cli.model.crops import object_geometry
-from sphpose_cli.model.instances import (MIN_LIKELIHOOD_RATIO, CropClassifier, as_bool_mask, assign_classes,
+from sphpose_cli.engine.object_phase import object_phase_losses, run_object_phase
+from sphpose_cli.model.instances import (MIN_LIKELIHOOD_RATIO, CropClassifier, assign_classes,
                                          image_objects)
 from sphpose_cli.model.masks import components_from_logits, predicted_masks
 from sphpose_cli.model.network import build_model
+from tests.model.test_centre_field import _objs, crop_cache
 
 ZOOM = ["model.crop_input=image", "model.zoom_size=16", "model.zoom_widths=4,6,8", "model.crop_classify=true"]
 
@@ -123,11 +123,6 @@ def test_classifier_reads_the_masked_mean_and_the_max():
     torch.testing.assert_close(feats[0], torch.tensor([[2.0, -1.0, 7.0, -1.0]]))
 
 
-def _objs(batch):
-    return [dict(b=b, cls=int(i["cls"]), obj_id=int(i["obj_id"]), mask=as_bool_mask(i["mask"]), R=i["R_m2c"],
-                 t=i["t_m2c"]) for b, lst in enumerate(batch["instances"]) for i in lst]
-
-
 def test_network_class_head_trains_in_both_phases_and_runs_at_inference(tiny):
     torch.manual_seed(0)
     cfg = tiny.config(*ZOOM, "train.object_steps=2")
@@ -138,11 +133,8 @@ def test_network_class_head_trains_in_both_phases_and_runs_at_inference(tiny):
     res["loss"].backward()
     assert all(float(p.grad.abs().sum()) > 0 for p in net.classifier.parameters())
     # the object phase: its losses have the CE and its optimiser moves the head
-    objs = _objs(batch)
-    depth = batch["depth"][:, 0].numpy()
-    geo = object_geometry(objs, batch["K"], depth, net.diam, 0.15, batch["rgb"], True)
-    cache = CropCache(net.object_crops(geo, batch["rgb"], depth), geo["boxes"], geo["K"], geo["z_ref"], geo["cls"],
-                      torch.stack([o["R"] for o in objs]).float(), torch.stack([o["t"] for o in objs]).float())
+    objs, depth = _objs(batch), batch["depth"][:, 0].numpy()
+    cache = crop_cache(net, batch)
     assert "loss_cls" in object_phase_losses(net, cache, torch.arange(len(cache)), torch.zeros(len(cache)))
     before = [p.detach().clone() for p in net.classifier.parameters()]
     run_object_phase(net, cache, cfg, seed=0)
