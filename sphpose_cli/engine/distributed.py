@@ -56,9 +56,22 @@ def init_distributed(device: str) -> DistInfo:
     return DistInfo(rank, world, local)
 
 
-def shutdown(info: DistInfo) -> None:
-    """Leave the process group (if this module joined one)."""
-    if info.enabled and dist.is_initialized():
+def shutdown(info: DistInfo, clean: bool = True) -> None:
+    """Leave the process group (if this module joined one).
+
+    Args:
+        clean: every rank reached this point normally; they then meet at a barrier first, so no
+            rank tears its gloo sockets down while a peer is still writing or communicating (a
+            rank whose peer vanished mid-teardown can abort with "terminate called without an
+            active exception"). After an error on one rank the barrier is skipped: it could not
+            be met.
+    """
+    if not (info.enabled and dist.is_initialized()):
+        return
+    try:
+        if clean:
+            dist.barrier()
+    finally:
         dist.destroy_process_group()
 
 

@@ -14,6 +14,7 @@ A first Ctrl-C (SIGINT) finishes the running step, saves ``latest.pt`` and retur
 
 from __future__ import annotations
 
+import gc
 import math
 import random
 import time
@@ -71,10 +72,16 @@ def run_train(opts: TrainOptions, progress: Progress | None = None, factory: Fac
     check_output_dir(opts.out)
     fx = factory or default_factory()
     info = D.init_distributed(opts.device)
+    trainer, clean = _Trainer(opts, fx, info, or_null(progress) if info.is_main else NO_PROGRESS), False
     try:
-        return _Trainer(opts, fx, info, or_null(progress) if info.is_main else NO_PROGRESS).run()
+        result = trainer.run()
+        clean = True
+        return result
     finally:
-        D.shutdown(info)
+        if info.enabled:  # the DDP reducer goes before its process group does
+            trainer.ddp = None
+            gc.collect()
+        D.shutdown(info, clean=clean)
 
 
 class _Trainer:
