@@ -69,6 +69,13 @@ for split, c in caches.items():
         e = axis_errors(c, t)
         med = float((t - c.t).norm(dim=1).median()) * 100
         print(f"{split:5s} {name:4s} L1 x {e[0]:.3f} y {e[1]:.3f} z {e[2]:.3f} diameters; median |dt| {med:.2f} cm")
+        if name == "net":  # per object: median |dt| and the signed error along the viewing ray (bias)
+            ray = c.t / c.t.norm(dim=1, keepdim=True)
+            along = ((t - c.t) * ray).sum(1) * 100
+            for k in sorted(set(c.cls.tolist())):
+                m = c.cls == k
+                print(f"      obj {k}: n {int(m.sum()):4d} median |dt| {float((t - c.t)[m].norm(dim=1).median()) * 100:.2f} cm,"
+                      f" along the ray median {float(along[m].median()):+.2f} cm")
 
 secs = float(args.get("fit", 0))
 if secs > 0:

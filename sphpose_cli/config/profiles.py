@@ -26,10 +26,11 @@ _CPU_SEG = dict(widths=(16, 32, 64, 96), psp_channels=96, psp_bins=(1, 2, 4), up
 # of them; and an object phase on cached GT crops before the epochs (train.object_steps). The
 # segmentation reads depth too and adds a Dice term (seg.in_depth, loss.seg_dice); the baseline
 # head reads a position-aware map and has a translation loss of its own (model.base_spatial,
-# loss.w_trans).
+# loss.w_trans). When verified (``--set model.hypotheses=K``), a pose's geometric twins are
+# candidates too and colour picks among them (model.hypothesis_twins, model.hypothesis_colour).
 _RECIPE = dict(data=dict(inplane_rot_deg=180.0), sphere=dict(norm=True), seg=dict(in_depth=True),
                model=dict(crop_input="image", kp_anchor=True, max_train_instances=64, max_graph_instances=8,
-                          base_spatial=True),
+                          base_spatial=True, hypothesis_twins=True, hypothesis_colour=1.0),
                loss=dict(sym_target="canonical", w_sph=1.0, seg_dice=1.0, w_trans=1.0), train=dict(batch_size=16))
 
 

@@ -66,6 +66,11 @@ class ModelConfig(Section):
     hypothesis_free_space: weight (≥ 0) of the free-space violation in a hypothesis' score: the
         fraction of its posed model points that would hide depth observed more than
         ``hypothesis_inlier_m`` behind them (``model/hypotheses.py``); 0 = fitness alone.
+    hypothesis_twins: also verify each candidate's geometric twins, the turns about the model's
+        box axes that map its surface onto itself (a box's flips; ``model/colour.py``).
+    hypothesis_colour: weight (≥ 0) of the colour term that picks among a candidate's twins: the
+        fraction of observed points explained within ``hypothesis_inlier_m`` and within
+        ``hypothesis_colour_tol`` (> 0) of the model's chromaticity (``rgb / (r + g + b)``) there.
     crop_input: what the per-object stage reads (ours, issue #13): ``features`` (a
         ``crop_size``² crop of the segmentation CNN's per-pixel features, the paper's) |
         ``image`` (a ``zoom_size``² zoom-in crop of RGB + mask + depth through a small object
@@ -131,6 +136,9 @@ class ModelConfig(Section):
     hypothesis_nms_cells: float = 2.0
     hypothesis_inlier_m: float = 0.01
     hypothesis_free_space: float = 0.0
+    hypothesis_colour: float = 0.0
+    hypothesis_colour_tol: float = 0.1
+    hypothesis_twins: bool = False
     crop_input: str = "features"
     zoom_size: int = 64
     zoom_widths: tuple[int, int, int] = (16, 48, 64)
@@ -148,7 +156,8 @@ class ModelConfig(Section):
                               ("graph_frame", ("camera", "coarse"))):
             check.one_of(k(name), getattr(self, name), allowed)
         for name in ("use_sphere", "use_depth", "refine", "icp", "oracle_masks", "coarse_feature",
-                     "kp_relative", "t_from_centre", "kp_anchor", "base_spatial", "centre_field", "crop_classify"):
+                     "kp_relative", "t_from_centre", "kp_anchor", "base_spatial", "centre_field", "crop_classify",
+                     "hypothesis_twins"):
             check.flag(k(name), getattr(self, name))
         check.at_least(k("crop_size"), self.crop_size, 4)
         check.at_least(k("crop_margin"), self.crop_margin, 0, integer=False)
@@ -164,6 +173,8 @@ class ModelConfig(Section):
         check.positive(k("hypothesis_nms_cells"), self.hypothesis_nms_cells)
         check.positive(k("hypothesis_inlier_m"), self.hypothesis_inlier_m)
         check.at_least(k("hypothesis_free_space"), self.hypothesis_free_space, 0, integer=False)
+        check.at_least(k("hypothesis_colour"), self.hypothesis_colour, 0, integer=False)
+        check.positive(k("hypothesis_colour_tol"), self.hypothesis_colour_tol)
         check.at_least(k("class_seg_weight"), self.class_seg_weight, 0, integer=False)
         if isinstance(self.zoom_widths, list):
             self.zoom_widths = tuple(self.zoom_widths)

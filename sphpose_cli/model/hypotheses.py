@@ -7,7 +7,10 @@ within ``model.hypothesis_nms_cells · 2π / sphere.grid`` radians, geodesically
 already taken), turns each into ``R_m2c = R_ray · R_cell``, gives it the pipeline pose's object
 centre, refines it by ICP against the object's masked depth points, and keeps, among these and
 the pipeline's own pose, the one the depth explains best (:func:`depth_fitness`), less what it
-would hide of the depth seen behind it (:func:`free_space_violation`, ``model.hypothesis_free_space``).
+would hide of the depth seen behind it (:func:`free_space_violation`, ``model.hypothesis_free_space``),
+plus how much of it matches in colour too (``model.hypothesis_colour``, ``model/colour.py``); with
+``model.hypothesis_twins`` every candidate's geometric twins (the model's half turns that depth
+cannot tell apart) are candidates too, which only colour can then separate.
 
 Without depth (``model.use_depth=false`` or no depth image), with the MLP rotation head or
 without the spherical head, K > 1 falls back to K = 1: the pipeline's pose, unchanged.
@@ -24,6 +27,7 @@ from scipy.spatial import cKDTree
 
 from sphpose_cli.geometry.camera import project, transform_points
 from sphpose_cli.geometry.torch_rotations import geodesic_angle
+from sphpose_cli.model.colour import chromaticity, colour_fitness
 from sphpose_cli.model.sphere.so3grid import grid_rotations
 
 
@@ -125,7 +129,9 @@ def free_space_violation(model_pts: np.ndarray, R: np.ndarray, t: np.ndarray, de
 
 def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: np.ndarray,
                   model_pts: np.ndarray, centre_m: np.ndarray, cfg, fit,
-                  view: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+                  view: tuple[np.ndarray, np.ndarray] | None = None,
+                  colour: tuple[np.ndarray, np.ndarray] | None = None,
+                  twins: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, int]:
     """The best-explained of the pipeline's pose and the rotation hypotheses.
 
     Args:
@@ -136,24 +142,52 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
         obs: (N, 3) observed masked depth points, metres, camera frame.
         model_pts: (M, 3) model surface points, metres, model frame.
         view: ``(depth_m (H, W) metres, K (3, 3))`` of the image, for the free-space term.
+        colour: ``(model_rgb (M, 3), obs_rgb (N, 3))`` in [0, 1], the model points' albedo and
+            the observed points' image colours, for the colour term.
+        twins: (S, 3, 3) model-frame rotations that map the model's surface onto itself
+            (:func:`~sphpose_cli.model.colour.geometric_twins`); with ``model.hypothesis_twins``
+            every candidate ``(R, t)`` above also gives ``R · R_sym`` (the same centre; it places
+            the same surface, so it is scored as it is and ``fit`` only once chosen), after all of
+            them; a candidate and its twins form a group.
     Returns:
-        (R_m2c, t_m2c, index of the chosen candidate): the highest score, the
-        :func:`depth_fitness` fitness at ``model.hypothesis_inlier_m`` minus
-        ``model.hypothesis_free_space`` times the :func:`free_space_violation` at the same
-        tolerance (with ``view``; 0 = fitness alone), ties broken by the lower rmse, then by the
-        earlier candidate (the pipeline's pose first, then the head's ranking).
+        (R_m2c, t_m2c, index of the chosen candidate). The score is the :func:`depth_fitness`
+        fitness at ``model.hypothesis_inlier_m`` minus ``model.hypothesis_free_space`` times the
+        :func:`free_space_violation` at the same tolerance (with ``view``; 0 = fitness alone).
+        Groups are ranked by their best score; within a group, which depth cannot rank, the
+        score plus ``model.hypothesis_colour`` times the
+        :func:`~sphpose_cli.model.colour.colour_fitness` (chromaticity tolerance
+        ``model.hypothesis_colour_tol``; with ``colour`` and twins, else the score alone) picks
+        the member. Ties are broken by the lower rmse, then by the earlier candidate (the
+        pipeline's pose first, then the head's ranking). Colour never ranks poses that depth
+        can tell apart: measured, it then overrode the small fitness gap a mug's handle makes.
     """
     R0, t0 = base
     centre_cam = R0 @ centre_m + t0
     cands = [(np.asarray(R0, np.float64), np.asarray(t0, np.float64))]
     for R in np.asarray(R_hyp, np.float64):
         cands.append(fit(obs, model_pts, R, centre_cam - R @ centre_m))
-    tree = cKDTree(np.asarray(model_pts, np.float64))
     m = cfg.model
+    group = list(range(len(cands)))                 # twins join the group of the pose they turn
+    if m.hypothesis_twins and twins is not None and len(twins):
+        for g, (R0_, t0_) in enumerate(list(cands)):      # the same surface: no fit until chosen
+            c = R0_ @ centre_m + t0_
+            for S in np.asarray(twins, np.float64):
+                cands.append((R0_ @ S, c - R0_ @ S @ centre_m))
+                group.append(g)
+    tree = cKDTree(np.asarray(model_pts, np.float64))
     keys = [depth_fitness(tree, obs, R, t, m.hypothesis_inlier_m) for R, t in cands]
     w_free = float(m.hypothesis_free_space) if view is not None else 0.0
-    score = [k[0] - (w_free * free_space_violation(model_pts, R, t, view[0], view[1], m.hypothesis_inlier_m)
-                     if w_free > 0 else 0.0) for k, (R, t) in zip(keys, cands)]
-    best = max(range(len(cands)), key=lambda j: (score[j], -keys[j][1], -j))
-    R, t = cands[best]
+    geo = [k[0] - (w_free * free_space_violation(model_pts, R, t, view[0], view[1], m.hypothesis_inlier_m)
+                   if w_free > 0 else 0.0) for k, (R, t) in zip(keys, cands)]
+    within = list(geo)                              # how a group's members are ranked among themselves
+    w_col = float(m.hypothesis_colour) if colour is not None else 0.0
+    if w_col > 0 and len(set(group)) < len(group):
+        model_chroma, obs_chroma = chromaticity(colour[0]), chromaticity(colour[1])
+        within = [sc + w_col * colour_fitness(tree, model_chroma, obs, obs_chroma, R, t, m.hypothesis_inlier_m,
+                                              m.hypothesis_colour_tol) for sc, (R, t) in zip(geo, cands)]
+    members = {g: [j for j in range(len(cands)) if group[j] == g] for g in sorted(set(group))}
+    chosen = {g: max(js, key=lambda j: (within[j], -keys[j][1], -j)) for g, js in members.items()}
+    g_best = max(members, key=lambda g: (max(geo[j] for j in members[g]), -keys[chosen[g]][1], -g))
+    best = chosen[g_best]
+    R, t = cands[best] if best == g_best else fit(obs, model_pts, *cands[best])   # a twin: fitted now
     return np.asarray(R, np.float64), np.asarray(t, np.float64), best

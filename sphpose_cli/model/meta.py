@@ -28,6 +28,9 @@ class DatasetMeta:
     obj_ids: object ids in dataset order; names, symmetric: per object, same order.
     model_points: obj_id → (N, 3) float32 surface points, metres, model frame.
     model_normals: obj_id → (N, 3) float32 unit outward normals (model frame), or absent.
+    model_colours: obj_id → (N, 3) float32 RGB albedo in [0, 1] of the model points (vertex
+        colours × texture, ``model/colour.py``), or absent (runs before issue #13's session 10:
+        :meth:`with_colours` reads them from the dataset's models).
     keypoints: obj_id → (K+1, 3) float32 metres, model frame (rows 0..K-1 FPS, row K centre).
     diameters_m: obj_id → diameter, metres. mean_depth_m: mean GT z of the training split.
     image_size: (W, H) pixels.
@@ -49,6 +52,7 @@ class DatasetMeta:
     dataset_name: str = ""
     symmetries_discrete: dict[int, np.ndarray] | None = None
     symmetries_continuous: dict[int, list[dict]] | None = None
+    model_colours: dict[int, np.ndarray] | None = None
 
     @property
     def num_classes(self) -> int:
@@ -116,7 +120,24 @@ class DatasetMeta:
                    symmetries_discrete={i: np.asarray(ds.objects[i].symmetries_discrete, np.float64).reshape(-1, 4, 4)
                                         for i in obj_ids},
                    symmetries_continuous={i: [_continuous(s) for s in ds.objects[i].symmetries_continuous]
-                                          for i in obj_ids})
+                                          for i in obj_ids},
+                   model_colours=model_colours(ds, pts))
+
+    def twins(self, obj_id: int) -> np.ndarray:
+        """(S, 3, 3) the model's geometric twins (:func:`~sphpose_cli.model.colour.geometric_twins`
+        of its surface points; computed once per object)."""
+        from sphpose_cli.model.colour import geometric_twins
+
+        cache = self.__dict__.setdefault("_twins", {})
+        if int(obj_id) not in cache:
+            cache[int(obj_id)] = geometric_twins(self.model_points[int(obj_id)], self.diameters_m[int(obj_id)])
+        return cache[int(obj_id)]
+
+    def with_colours(self, ds) -> "DatasetMeta":
+        """This meta with :attr:`model_colours` (read from ``ds``'s models when absent; in place)."""
+        if self.model_colours is None:
+            self.model_colours = model_colours(ds, self.model_points)
+        return self
 
     # ------------------------------------------------------------------ persistence
     def to_dict(self) -> dict:
@@ -129,6 +150,7 @@ class DatasetMeta:
                 "diameters_m": {str(k): float(v) for k, v in self.diameters_m.items()},
                 "mean_depth_m": float(self.mean_depth_m), "image_size": list(self.image_size),
                 "dataset_name": self.dataset_name,
+                "model_colours": None if self.model_colours is None else arr(self.model_colours),
                 "symmetries_discrete": None if self.symmetries_discrete is None else arr(self.symmetries_discrete),
                 "symmetries_continuous": None if self.symmetries_continuous is None else {
                     str(k): [{"axis": np.asarray(s["axis"]).tolist(), "offset": np.asarray(s["offset"]).tolist()}
@@ -146,6 +168,7 @@ class DatasetMeta:
                    mean_depth_m=float(d["mean_depth_m"]), image_size=tuple(int(x) for x in d["image_size"]),
                    model_normals=None if d.get("model_normals") is None else arr(d["model_normals"]),
                    dataset_name=d.get("dataset_name", ""),
+                   model_colours=None if d.get("model_colours") is None else arr(d["model_colours"]),
                    # absent in checkpoints before issue #13: no symmetries known (targets as given)
                    symmetries_discrete=None if d.get("symmetries_discrete") is None else {
                        int(k): np.asarray(v, np.float64).reshape(-1, 4, 4) for k, v in d["symmetries_discrete"].items()},
@@ -171,6 +194,18 @@ def _continuous(s: dict) -> dict:
     if not np.linalg.norm(axis) > 0:
         raise SphposeError(f"continuous symmetry with a zero axis {axis.tolist()}")
     return {"axis": axis / np.linalg.norm(axis), "offset": np.asarray(s.get("offset", np.zeros(3)), np.float64).reshape(3)}
+
+
+def model_colours(ds, pts: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
+    """obj_id → (N, 3) float32 albedo in [0, 1] of the points ``pts[obj_id]`` (metres, model
+    frame) on ``ds``'s meshes (:func:`~sphpose_cli.model.colour.surface_colours`)."""
+    from sphpose_cli.model.colour import read_texture, surface_colours
+
+    out = {}
+    for i, p in pts.items():
+        mesh = ds.model(i)
+        out[int(i)] = surface_colours(mesh, p, read_texture(ds.model_path(i), mesh.texture_file))
+    return out
 
 
 def sample_model_surface(mesh, n: int, seed: int) -> tuple[np.ndarray, np.ndarray | None]:

@@ -354,11 +354,15 @@ class PoseNet(nn.Module):
         if m.hypotheses > 1 and use_d and hasattr(self.rot_head, "top_cells"):
             out["R_hyp"] = hypothesis_rotations(self.rot_head, out, cfg)  # verified in final_pose
         K_np = K.detach().cpu().double().numpy()
+        colour = "R_hyp" in out and m.hypothesis_twins and m.hypothesis_colour > 0 and self.meta.model_colours
+        rgb_np = rgb.detach().cpu().permute(0, 2, 3, 1).numpy() if colour else None
         for i, o in enumerate(objs):
-            ci = o["cls"] - 1
+            ci, obj = o["cls"] - 1, self.meta.obj_of(o["cls"])
+            extra = dict(rgb=rgb_np[o["b"]], model_rgb=self.meta.model_colours[obj]) if colour else {}
             o["R"], o["t"] = final_pose(out, i, o["mask"], K_np[o["b"]], None if depth_np is None else depth_np[o["b"]],
                                         self.kp_model[ci].cpu().double().numpy(), float(self.diam[ci]),
-                                        self.meta.model_points[self.meta.obj_of(o["cls"])], cfg)
+                                        self.meta.model_points[obj], cfg, **extra,
+                                        twins=self.meta.twins(obj) if m.hypothesis_twins else None)
         tick("voting_fitting")
         n = len(objs)
         for i, o in enumerate(objs):

@@ -23,7 +23,9 @@ def _np(x: torch.Tensor) -> np.ndarray:
 
 
 def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.ndarray | None,
-               kp_model: np.ndarray, diam_m: float, model_pts: np.ndarray, cfg) -> tuple[np.ndarray, np.ndarray]:
+               kp_model: np.ndarray, diam_m: float, model_pts: np.ndarray, cfg,
+               rgb: np.ndarray | None = None, model_rgb: np.ndarray | None = None,
+               twins: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(R_m2c (3, 3), t_m2c (3,) metres) of object ``i`` of ``out``.
 
     Args:
@@ -31,6 +33,9 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
         K: (3, 3) its image's intrinsics. depth_m: (H, W) metres of its image, None without depth.
         kp_model: (K+1, 3) metres model frame (row K: the centre). diam_m: diameter, metres.
         model_pts: (M, 3) metres model frame (ICP). cfg: the :class:`~sphpose_cli.config.Config`.
+        rgb: (H, W, 3) float in [0, 1], the image, and model_rgb: (M, 3) in [0, 1], the model
+            points' albedo — the verification's colour term (``model.hypothesis_colour``).
+        twins: (S, 3, 3) the model's geometric twins (``model.hypothesis_twins``).
 
     ``model.refine=false``: the coarse rotation with the baseline head's translation when the
     network has one (trained with refine off); a network trained with refinement and
@@ -44,10 +49,12 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
     """
     R, t = pipeline_pose(out, i, mask, K, depth_m, kp_model, diam_m, model_pts, cfg)
     if "R_hyp" in out and depth_m is not None:
-        obs, _ = depth_to_points(depth_m, K, mask)
+        obs, rc = depth_to_points(depth_m, K, mask)
         if len(obs) >= 10:
+            colour = None if rgb is None or model_rgb is None else (model_rgb, rgb[rc[:, 0], rc[:, 1], :3])
             R, t, _ = verified_pose((R, t), out["R_hyp"][i], obs, model_pts, kp_model[-1], cfg,
-                                    lambda o, p, R0, t0: icp_to_depth(o, p, R0, t0, cfg.graph), (depth_m, K))
+                                    lambda o, p, R0, t0: icp_to_depth(o, p, R0, t0, cfg.graph), (depth_m, K),
+                                    colour=colour, twins=twins)
     return R, t
 
 

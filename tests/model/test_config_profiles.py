@@ -27,14 +27,17 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: Before model.graph_frame (session 8): mini ac03599d8761, small 02ddb44dd58f, paper 01968b221f10.
 #: Before the class head and the mini profile's 1,000 object steps with 4 segmentation frames
 #: (session 9): mini 4613c87cf293, small bce98c460843, paper 8cdf83455f67.
-HASHES = {"mini": "5d401b6badc5", "small": "773474e21b30", "paper": "01ac4da2cd22"}
+#: Before colour and twins in the verification (session 10): mini 5d401b6badc5, small 773474e21b30,
+#: paper 01ac4da2cd22.
+HASHES = {"mini": "9e84e873bda5", "small": "885673c1f48d", "paper": "7243711d010a"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
 #: before session 6's fields: mini a4cd3898f1ed, small 7f5fda4fd1a6, paper 66b6ba767d2e;
 #: before model.graph_frame: mini f981108375d5, small 11dd8184b709, paper 01968b221f10;
-#: before the class head: mini 5bc4094ecf84, small 7b98ac694890, paper 8cdf83455f67)
-OLD_HASHES = {"mini": "383aa4f00a82", "small": "3a5376227945", "paper": "01ac4da2cd22"}
+#: before the class head: mini 5bc4094ecf84, small 7b98ac694890, paper 8cdf83455f67;
+#: before colour and twins in the verification: mini 383aa4f00a82, small 3a5376227945, paper 01ac4da2cd22)
+OLD_HASHES = {"mini": "6168e2ea0714", "small": "21d237a85c50", "paper": "7243711d010a"}
 
 
 #: the CPU profiles' training recipe (issue #13): zoom-in crops of the image through an object CNN,
@@ -43,7 +46,9 @@ OLD_HASHES = {"mini": "383aa4f00a82", "small": "3a5376227945", "paper": "01ac4da
 _RECIPE = {"data.inplane_rot_deg": 180.0, "sphere.norm": True, "model.crop_input": "image", "model.kp_anchor": True,
            "loss.sym_target": "canonical", "loss.w_sph": 1.0, "model.max_train_instances": 64,
            "model.max_graph_instances": 8, "train.batch_size": 16,
-           "seg.in_depth": True, "loss.seg_dice": 1.0, "model.base_spatial": True, "loss.w_trans": 1.0}
+           "seg.in_depth": True, "loss.seg_dice": 1.0, "model.base_spatial": True, "loss.w_trans": 1.0,
+           # how the verification (model.hypotheses > 1) reads colour: among a pose's twins (session 10)
+           "model.hypothesis_twins": True, "model.hypothesis_colour": 1.0}
 MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 1000, "train.object_seg_frames": 4,
                "train.epochs": 7, "train.val_every": 7}
 SMALL_RECIPE = {**_RECIPE, "train.object_steps": 2000, "train.object_seg_frames": 8, "train.epochs": 13,
@@ -69,7 +74,9 @@ NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.h
               # what the graph sees of its anchor (issue #13, session 8)
               "model.graph_frame": "camera",
               # which object a mask is: the object CNN's class head (issue #13, session 9)
-              "model.crop_classify": False, "model.class_seg_weight": 1.0, "loss.w_cls": 1.0}
+              "model.crop_classify": False, "model.class_seg_weight": 1.0, "loss.w_cls": 1.0,
+              # colour and geometric twins in the verification (issue #13, session 10; inference keys)
+              "model.hypothesis_colour": 0.0, "model.hypothesis_colour_tol": 0.1, "model.hypothesis_twins": False}
 #: deliberate changes of the CPU profiles since the golden (issue #13: the training recipe that
 #: learns poses in the demo's budget; docs/network.md, "What our own choices bought")
 PROFILE_CHANGES = {"mini": MINI_RECIPE, "small": SMALL_RECIPE, "paper": {}}
@@ -111,7 +118,8 @@ def test_an_old_resolved_config_reads_as_it_was_trained(profile):
     assert set(PROFILE_CHANGES[profile]) - set(NEW_FIELDS) <= {f"{s}.{k}" for s, d in old.items()
                                                               if isinstance(d, dict) for k in d}
     assert set(NEW_FIELDS) - {"model.hypotheses", "model.hypothesis_nms_cells",
-                              "model.hypothesis_inlier_m", "model.hypothesis_free_space"} <= set(SINCE_KEYS)
+                              "model.hypothesis_inlier_m", "model.hypothesis_free_space", "model.hypothesis_colour",
+                              "model.hypothesis_colour_tol", "model.hypothesis_twins"} <= set(SINCE_KEYS)
 
 
 def test_profile_hashes_are_pinned():

@@ -196,7 +196,7 @@ def test_one_hypothesis_is_the_pipeline_bit_for_bit(tiny, monkeypatch, extra):
     batch = tiny.batch()
     assert net.cfg.model.hypotheses == 1
     got = _predict(net, batch)
-    monkeypatch.setattr(network, "final_pose", pipeline_pose)     # the path without the feature
+    monkeypatch.setattr(network, "final_pose", lambda *a, **kw: pipeline_pose(*a))   # the path without the feature
     monkeypatch.setattr(network, "hypothesis_rotations", None)    # never called with K = 1
     want = _predict(net, batch)
     for dg, dw in zip(got[0] + got[1], want[0] + want[1]):
@@ -227,8 +227,8 @@ def test_posenet_verifies_every_detection(tiny, monkeypatch):
     seen = []
     real = poses.verified_pose
 
-    def spy(base_pose, R_hyp, obs, model_pts, centre, cfg, fit, view):
-        res = real(base_pose, R_hyp, obs, model_pts, centre, cfg, fit, view)
+    def spy(base_pose, R_hyp, obs, model_pts, centre, cfg, fit, view, **kw):
+        res = real(base_pose, R_hyp, obs, model_pts, centre, cfg, fit, view, **kw)
         assert view[0].shape == batch["depth"].shape[-2:] and view[1].shape == (3, 3)
         seen.append((base_pose, R_hyp, res))
         return res
