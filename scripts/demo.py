@@ -154,7 +154,7 @@ def steps():
         sh(["infer", "--run", RUN, "--data", DATA, "--split", "test", "--out", preds,
             "--set", f"model.hypotheses={HYPOTHESES}", "--set", "model.icp=true"])
         sh(["eval", "--data", DATA, "--predictions", preds, "--split", "test", "--table", "ycb", "--out", VERIFIED,
-            "--name", label(f" + {HYPOTHESES} hypotheses verified by depth")])
+            "--name", label(f" + {HYPOTHESES} hypotheses verified by depth and colour")])
 
     def overlay():
         out = RES / "overlay.png"
@@ -169,7 +169,7 @@ def steps():
     return [(f"render the {PROFILE} synthetic dataset", prepare), (f"train the {PROFILE} profile", train),
             ("infer the test split", infer), ("score it (YCB-Video table)", evaluate),
             ("the same with ICP refinement (--set model.icp=true)", icp),
-            (f"the same with {HYPOTHESES} rotation hypotheses verified by depth", verified),
+            (f"the same with {HYPOTHESES} rotation hypotheses verified by depth (colour among twins)", verified),
             ("draw one overlay", overlay)]
 
 
