@@ -50,7 +50,7 @@ SINCE_KEYS = ("data.inplane_rot_deg", "sphere.norm", "model.crop_input", "model.
               "model.centre_field", "loss.w_field", "model.graph_frame",
               "model.crop_classify", "model.class_seg_weight", "loss.w_cls",
               # inference keys, but an older run infers as it did (its predictions reproduce)
-              "model.hypothesis_twins", "model.hypothesis_colour")
+              "model.hypothesis_twins", "model.hypothesis_colour", "model.base_centre")
 _ALWAYS_WRITTEN = (("model", "crop_size"), ("seg", "widths"), ("train", "epochs"), ("graph", "grid_size"))
 
 #: keys ``sphpose infer --set`` may change on a trained run: read after the weights (masks,

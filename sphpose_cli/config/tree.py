@@ -82,10 +82,10 @@ class ModelConfig(Section):
         offsets are the graph's residual plus the offsets to ``R_coarse · kp_model + t_coarse``
         (``t_coarse`` from the baseline head, which is then built); the graph learns
         corrections of the coarse pose. Off: the head predicts the keypoints on its own.
-    base_spatial: the baseline head also reads its feature map flattened at 8×8 (ours, issue
-        #13), not only its global mean and max: pooled features cannot say where in the crop the
-        object's centre lies, so the head's (du, dv) stayed at the box centre. Off: the paper's
-        pooled baseline.
+    base_spatial: the baseline head also reads its map flattened at 8×8 (ours, issue #13), not
+        only its global mean and max (pooled features cannot say where the centre lies).
+    base_centre: ``regress`` (the MLP's (du, dv)) | ``softargmax``: plus the expectation of a
+        per-pixel heatmap over the crop (``model/heads.py``; a centre found where it is seen).
     centre_field: with depth and ``crop_input=image``, every masked depth pixel of the zoom-in
         crop votes the object's centre through a per-pixel 3D offset field (``model/centre_field.py``;
         ours, issue #13 item 7); the median vote replaces the baseline head's translation as the
@@ -144,6 +144,7 @@ class ModelConfig(Section):
     zoom_widths: tuple[int, int, int] = (16, 48, 64)
     kp_anchor: bool = False
     base_spatial: bool = False
+    base_centre: str = "regress"
     centre_field: bool = False
     graph_frame: str = "camera"
     crop_classify: bool = False
@@ -153,7 +154,7 @@ class ModelConfig(Section):
         k = self.key
         for name, allowed in (("regression", ("graph", "cnn")), ("target", ("keypoints", "parameter")),
                               ("sampler", SAMPLERS), ("crop_input", ("features", "image")),
-                              ("graph_frame", ("camera", "coarse"))):
+                              ("graph_frame", ("camera", "coarse")), ("base_centre", ("regress", "softargmax"))):
             check.one_of(k(name), getattr(self, name), allowed)
         for name in ("use_sphere", "use_depth", "refine", "icp", "oracle_masks", "coarse_feature",
                      "kp_relative", "t_from_centre", "kp_anchor", "base_spatial", "centre_field", "crop_classify",

@@ -22,8 +22,14 @@ class BaselineHead(nn.Module):
 
     SPATIAL = 8
 
-    def __init__(self, c_in: int, hidden: int, spatial: bool = False):
+    def __init__(self, c_in: int, hidden: int, spatial: bool = False, centre: str = "regress"):
         super().__init__()
+        # softargmax (model.base_centre): (du, dv) also gets the expectation of a heatmap over the
+        # crop's pixels, in half-sides of the crop (−1 … 1); zero weights start it at the centre
+        self.heat = nn.Conv2d(c_in, 1, 3, padding=1) if centre == "softargmax" else None
+        if self.heat is not None:
+            nn.init.zeros_(self.heat.weight)
+            nn.init.zeros_(self.heat.bias)
         self.conv = nn.Sequential(nn.Conv2d(c_in, hidden, 3, padding=1), nn.ReLU(inplace=True),
                                   nn.Conv2d(hidden, hidden, 3, stride=2, padding=1), nn.ReLU(inplace=True))
         self.spatial = None
@@ -41,7 +47,26 @@ class BaselineHead(nn.Module):
         """crop (N, C, S, S) → (N, 9)."""
         x = self.conv(crop)
         parts = [x.mean(dim=(2, 3)), x.amax(dim=(2, 3))] + ([self.spatial(x)] if self.spatial is not None else [])
-        return self.mlp(torch.cat(parts, dim=1))
+        out = self.mlp(torch.cat(parts, dim=1))
+        if self.heat is None:
+            return out
+        return torch.cat([out[:, :6], out[:, 6:8] + soft_argmax(self.heat(crop)[:, 0]), out[:, 8:]], dim=1)
+
+
+def soft_argmax(logits: torch.Tensor) -> torch.Tensor:
+    """The expected pixel position of a heatmap, in the crop's normalised coordinates.
+
+    Args:
+        logits: (N, H, W) heatmap logits over the crop's pixels.
+    Returns:
+        (N, 2) ``(x, y)`` in (−1, 1): pixel centres at ``(2 j + 1) / W − 1`` (x, columns) and
+        ``(2 i + 1) / H − 1`` (y, rows), weighted by the softmax over all pixels.
+    """
+    N, H, W = logits.shape
+    p = torch.softmax(logits.reshape(N, -1), dim=1).reshape(N, H, W)
+    xs = (2 * torch.arange(W, dtype=p.dtype, device=p.device) + 1) / W - 1
+    ys = (2 * torch.arange(H, dtype=p.dtype, device=p.device) + 1) / H - 1
+    return torch.stack([(p.sum(1) * xs).sum(1), (p.sum(2) * ys).sum(1)], dim=1)
 
 
 def baseline_pose(params: torch.Tensor, boxes: torch.Tensor, z_ref: torch.Tensor,

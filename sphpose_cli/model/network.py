@@ -84,9 +84,9 @@ class PoseNet(nn.Module):
         self.use_graph_stage = m.refine and not (m.regression == "cnn" and m.target == "parameter")
         need_base = (not m.use_sphere) or (not m.refine) or (m.regression == "cnn" and m.target == "parameter") \
             or (m.kp_anchor and self.use_graph_stage)
-        self.baseline = BaselineHead(c_crop, max(32, cfg.seg.feat_channels), m.base_spatial) if need_base else None
-        use_field = m.centre_field and m.use_depth and self.zoom is not None
-        self.field = CentreField(taps[0], max(32, cfg.seg.feat_channels)) if use_field else None
+        hid = max(32, cfg.seg.feat_channels)
+        self.baseline = BaselineHead(c_crop, hid, m.base_spatial, m.base_centre) if need_base else None
+        self.field = CentreField(taps[0], hid) if m.centre_field and m.use_depth and self.zoom is not None else None
         c_sph = (self.rot_head.out_channels if self.rot_head is not None else 0) + (6 if m.coarse_feature else 0)
         self.context = None
         # with model.graph_frame=coarse every vertex (and the global descriptor) sees its misfit

@@ -28,16 +28,17 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: Before the class head and the mini profile's 1,000 object steps with 4 segmentation frames
 #: (session 9): mini 4613c87cf293, small bce98c460843, paper 8cdf83455f67.
 #: Before colour and twins in the verification (session 10): mini 5d401b6badc5, small 773474e21b30,
-#: paper 01ac4da2cd22.
-HASHES = {"mini": "9e84e873bda5", "small": "885673c1f48d", "paper": "7243711d010a"}
+#: paper 01ac4da2cd22; before model.base_centre: mini 9e84e873bda5, small 885673c1f48d, paper 7243711d010a.
+HASHES = {"mini": "572337c0d425", "small": "df62756da06d", "paper": "fcc812d7c56c"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
 #: before session 6's fields: mini a4cd3898f1ed, small 7f5fda4fd1a6, paper 66b6ba767d2e;
 #: before model.graph_frame: mini f981108375d5, small 11dd8184b709, paper 01968b221f10;
 #: before the class head: mini 5bc4094ecf84, small 7b98ac694890, paper 8cdf83455f67;
-#: before colour and twins in the verification: mini 383aa4f00a82, small 3a5376227945, paper 01ac4da2cd22)
-OLD_HASHES = {"mini": "6168e2ea0714", "small": "21d237a85c50", "paper": "7243711d010a"}
+#: before colour and twins in the verification: mini 383aa4f00a82, small 3a5376227945, paper 01ac4da2cd22;
+#: before model.base_centre: mini 6168e2ea0714, small 21d237a85c50, paper 7243711d010a)
+OLD_HASHES = {"mini": "bbdb51697ead", "small": "b8c933049340", "paper": "fcc812d7c56c"}
 
 
 #: the CPU profiles' training recipe (issue #13): zoom-in crops of the image through an object CNN,
@@ -76,7 +77,9 @@ NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.h
               # which object a mask is: the object CNN's class head (issue #13, session 9)
               "model.crop_classify": False, "model.class_seg_weight": 1.0, "loss.w_cls": 1.0,
               # colour and geometric twins in the verification (issue #13, session 10; inference keys)
-              "model.hypothesis_colour": 0.0, "model.hypothesis_colour_tol": 0.1, "model.hypothesis_twins": False}
+              "model.hypothesis_colour": 0.0, "model.hypothesis_colour_tol": 0.1, "model.hypothesis_twins": False,
+              # the baseline head's centre by a heatmap's soft-argmax (session 10; off by default)
+              "model.base_centre": "regress"}
 #: deliberate changes of the CPU profiles since the golden (issue #13: the training recipe that
 #: learns poses in the demo's budget; docs/network.md, "What our own choices bought")
 PROFILE_CHANGES = {"mini": MINI_RECIPE, "small": SMALL_RECIPE, "paper": {}}

@@ -3,6 +3,8 @@ keypoints anchored on the coarse pose (``model.kp_anchor``)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -175,6 +177,37 @@ def test_spatial_baseline_head_sees_where_the_object_lies():
     assert torch.allclose(a[0], a[1], atol=1e-5)
     assert not torch.allclose(b[0, 6:8], b[1, 6:8], atol=1e-3)
     assert b.shape == (2, 9)
+
+
+def test_soft_argmax_is_the_expected_cell_centre():
+    from sphpose_cli.model.heads import soft_argmax
+
+    peak = torch.full((1, 4, 4), -1e9)
+    peak[0, 1, 3] = 0.0                                  # row 1, column 3
+    assert torch.allclose(soft_argmax(peak), torch.tensor([[(2 * 3 + 1) / 4 - 1, (2 * 1 + 1) / 4 - 1]]))
+    two = torch.full((1, 2, 2), math.log(1.0))           # uniform over the four cells: the crop's centre
+    assert torch.allclose(soft_argmax(two), torch.zeros(1, 2), atol=1e-7)
+    w = torch.tensor([[[0.0, math.log(3.0)], [-1e9, -1e9]]])       # 1 : 3 on the top row
+    assert torch.allclose(soft_argmax(w), torch.tensor([[0.25 * -0.5 + 0.75 * 0.5, -0.5]]))
+
+
+def test_softargmax_centre_starts_at_the_box_centre_and_follows_the_object():
+    """``model.base_centre=softargmax``: with its zero-initialised heatmap the head's (du, dv) is the
+    regression's alone; once the heatmap peaks on a blob, (du, dv) moves with the blob by the
+    blob's shift in half-sides of the crop."""
+    from sphpose_cli.model.heads import BaselineHead
+
+    torch.manual_seed(0)
+    x = torch.zeros(2, 4, 16, 16)
+    x[0, :, 4:8, 4:8] = 1.0
+    x[1, :, 8:12, 8:12] = 1.0
+    plain, soft = BaselineHead(4, 32), BaselineHead(4, 32, centre="softargmax")
+    soft.load_state_dict({**plain.state_dict(), **{k: v for k, v in soft.state_dict().items() if k.startswith("heat")}})
+    with torch.no_grad():
+        assert torch.allclose(plain(x), soft(x))
+        soft.heat.weight.fill_(5.0)                      # a heatmap peaked on the blob
+        d = soft(x)[1, 6:8] - soft(x)[0, 6:8]
+    assert torch.allclose(d, torch.tensor([0.5, 0.5]), atol=0.05)   # 4 of 16 cells = half a half-side
 
 
 def _recipe_config(tiny, *extra):
