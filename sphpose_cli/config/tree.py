@@ -85,7 +85,7 @@ class ModelConfig(Section):
     base_spatial: the baseline head also reads its map flattened at 8×8 (ours, issue #13), not
         only its global mean and max (pooled features cannot say where the centre lies).
     base_centre: ``regress`` (the MLP's (du, dv)) | ``softargmax``: plus the expectation of a
-        per-pixel heatmap over the crop (``model/heads.py``; a centre found where it is seen).
+        heatmap over the crop (``model/heads.py``) | ``softargmax_detached``: its gradient stops at the crop.
     centre_field: with depth and ``crop_input=image``, every masked depth pixel of the zoom-in
         crop votes the object's centre through a per-pixel 3D offset field (``model/centre_field.py``;
         ours, issue #13 item 7); the median vote replaces the baseline head's translation as the
@@ -154,7 +154,8 @@ class ModelConfig(Section):
         k = self.key
         for name, allowed in (("regression", ("graph", "cnn")), ("target", ("keypoints", "parameter")),
                               ("sampler", SAMPLERS), ("crop_input", ("features", "image")),
-                              ("graph_frame", ("camera", "coarse")), ("base_centre", ("regress", "softargmax"))):
+                              ("graph_frame", ("camera", "coarse")),
+                              ("base_centre", ("regress", "softargmax", "softargmax_detached"))):
             check.one_of(k(name), getattr(self, name), allowed)
         for name in ("use_sphere", "use_depth", "refine", "icp", "oracle_masks", "coarse_feature",
                      "kp_relative", "t_from_centre", "kp_anchor", "base_spatial", "centre_field", "crop_classify",

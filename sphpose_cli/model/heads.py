@@ -26,7 +26,8 @@ class BaselineHead(nn.Module):
         super().__init__()
         # softargmax (model.base_centre): (du, dv) also gets the expectation of a heatmap over the
         # crop's pixels, in half-sides of the crop (−1 … 1); zero weights start it at the centre
-        self.heat = nn.Conv2d(c_in, 1, 3, padding=1) if centre == "softargmax" else None
+        self.heat = nn.Conv2d(c_in, 1, 3, padding=1) if centre.startswith("softargmax") else None
+        self.heat_detached = centre == "softargmax_detached"    # its gradient stops at the crop
         if self.heat is not None:
             nn.init.zeros_(self.heat.weight)
             nn.init.zeros_(self.heat.bias)
@@ -50,7 +51,8 @@ class BaselineHead(nn.Module):
         out = self.mlp(torch.cat(parts, dim=1))
         if self.heat is None:
             return out
-        return torch.cat([out[:, :6], out[:, 6:8] + soft_argmax(self.heat(crop)[:, 0]), out[:, 8:]], dim=1)
+        heat = self.heat(crop.detach() if self.heat_detached else crop)[:, 0]
+        return torch.cat([out[:, :6], out[:, 6:8] + soft_argmax(heat), out[:, 8:]], dim=1)
 
 
 def soft_argmax(logits: torch.Tensor) -> torch.Tensor:

@@ -208,6 +208,17 @@ def test_softargmax_centre_starts_at_the_box_centre_and_follows_the_object():
         soft.heat.weight.fill_(5.0)                      # a heatmap peaked on the blob
         d = soft(x)[1, 6:8] - soft(x)[0, 6:8]
     assert torch.allclose(d, torch.tensor([0.5, 0.5]), atol=0.05)   # 4 of 16 cells = half a half-side
+    det = BaselineHead(4, 32, centre="softargmax_detached")
+    det.load_state_dict(soft.state_dict())
+
+    def crop_grad(head):
+        xi = x.clone().requires_grad_(True)
+        head(xi)[:, 6:8].sum().backward()
+        return xi.grad
+
+    g_plain, g_soft, g_det = crop_grad(plain), crop_grad(soft), crop_grad(det)
+    assert torch.equal(g_det, g_plain)                   # detached: only the regression's gradient reaches the crop
+    assert not torch.allclose(g_soft, g_plain)           # the heatmap's too
 
 
 def _recipe_config(tiny, *extra):
