@@ -82,3 +82,19 @@ def angle_between(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
 def random_rotations(n: int, rng: np.random.Generator) -> np.ndarray:
     """``n`` rotations uniform on SO(3) (Haar), (n, 3, 3) float64."""
     return Rotation.random(n, random_state=rng).as_matrix()
+
+
+def axis_aligned_rotations() -> list[np.ndarray]:
+    """The 24 rotations that permute the coordinate axes (signed permutations, det +1), identity
+    first."""
+    import itertools
+
+    out = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1, -1), repeat=3):
+            R = np.zeros((3, 3))
+            for r, (c, s) in enumerate(zip(perm, signs)):
+                R[r, c] = s
+            if np.linalg.det(R) > 0:
+                out.append(R)
+    return out

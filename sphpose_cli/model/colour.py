@@ -16,11 +16,12 @@ face; YCB's boxes are printed). This module gives
 
 from __future__ import annotations
 
-import itertools
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
+
+from sphpose_cli.geometry.rotations import axis_aligned_rotations
 
 #: chromaticity of a black point is undefined: below this channel sum (rgb in [0, 1]) it is grey
 DARK_SUM = 0.05
@@ -64,14 +65,14 @@ def surface_colours(mesh, pts: np.ndarray, texture: np.ndarray | None = None) ->
 
 
 def read_texture(model_path: str | Path, texture_file: str | None) -> np.ndarray | None:
-    """The RGB uint8 texture named by a PLY (relative to its folder), or None (none named or
-    unreadable: the colours then come from the vertex colours alone)."""
+    """The RGB uint8 texture named by a PLY (relative to its folder), as the renderer reads it
+    (:func:`~sphpose_cli.data.images.read_rgb`: a missing or broken file is an InputError), or
+    None when the PLY names none."""
     if not texture_file:
         return None
-    import cv2
+    from sphpose_cli.data.images import read_rgb
 
-    img = cv2.imread(str(Path(model_path).parent / texture_file), cv2.IMREAD_COLOR)
-    return None if img is None else img[:, :, ::-1].copy()
+    return read_rgb(Path(model_path).parent / texture_file)
 
 
 def chromaticity(rgb: np.ndarray) -> np.ndarray:
@@ -103,19 +104,6 @@ def colour_fitness(tree: cKDTree, model_chroma: np.ndarray, obs: np.ndarray, obs
     return float(ok.mean())
 
 
-def _axis_rotations() -> np.ndarray:
-    """The 24 proper rotations that permute and flip the coordinate axes, identity first."""
-    out = []
-    for perm in itertools.permutations(range(3)):
-        for signs in itertools.product((1, -1), repeat=3):
-            R = np.zeros((3, 3))
-            R[np.arange(3), perm] = signs
-            if np.linalg.det(R) > 0:
-                out.append(R)
-    out.sort(key=lambda R: -np.trace(R))
-    return np.stack(out)
-
-
 def geometric_twins(pts: np.ndarray, diameter_m: float, tol: float = 0.02) -> np.ndarray:
     """Rotations about the model origin that map its surface onto itself, identity excluded.
 
@@ -131,5 +119,8 @@ def geometric_twins(pts: np.ndarray, diameter_m: float, tol: float = 0.02) -> np
     """
     pts = np.asarray(pts, np.float64)
     tree = cKDTree(pts)
-    keep = [R for R in _axis_rotations()[1:] if tree.query(pts @ R.T)[0].mean() <= tol * diameter_m]
+    # by decreasing trace (the smallest turns first): candidates are tried, and ties broken, in this order
+    turns = sorted((R for R in axis_aligned_rotations() if not np.array_equal(R, np.eye(3))),
+                   key=lambda R: -np.trace(R))
+    keep = [R for R in turns if tree.query(pts @ R.T)[0].mean() <= tol * diameter_m]
     return np.stack(keep) if keep else np.zeros((0, 3, 3))

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from sphpose_cli.data.synthetic.objects import CATALOGUE, build_objects
-from sphpose_cli.data.synthetic.primitives import (axis_aligned_rotations, find_symmetries, maps_onto_itself,
+from sphpose_cli.data.synthetic.primitives import (find_symmetries, maps_onto_itself,
                                                    rotation_about)
 from sphpose_cli.data.synthetic.profiles import PROFILES
+from sphpose_cli.geometry.rotations import axis_aligned_rotations
 
 OBJECTS = {n: f() for n, f in CATALOGUE.items()}
 

@@ -2,6 +2,7 @@
 import json, sys, numpy as np, cv2
 from scipy.spatial import cKDTree
 from sphpose_cli.data.bop import BopDataset
+from sphpose_cli.geometry.camera import depth_to_points
 from sphpose_cli.model.meta import sample_model_surface, model_colours
 from sphpose_cli.model.colour import chromaticity, colour_fitness, geometric_twins
 from sphpose_cli.model.hypotheses import depth_fitness
@@ -21,8 +22,8 @@ for sc in (1, 2):
             o = g['obj_id']
             m = (cv2.imread(f'{d}/mask_visib/{int(im):06d}_{j:06d}.png', 0) > 0) & (dep > 0)
             if m.sum() < 20: continue
-            ys, xs = np.nonzero(m); z = dep[m]
-            obs = np.stack([(xs - K[0, 2]) / K[0, 0] * z, (ys - K[1, 2]) / K[1, 1] * z, z], 1)
+            obs, rc = depth_to_points(dep, K, m)
+            ys, xs = rc[:, 0], rc[:, 1]
             oc = chromaticity(rgb[ys, xs])
             R = np.array(g['cam_R_m2c']).reshape(3, 3); t = np.array(g['cam_t_m2c']) / 1000
             tree = cKDTree(pts[o]); mc = chromaticity(cols[o])

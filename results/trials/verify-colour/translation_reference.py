@@ -1,6 +1,7 @@
 """Lateral (perpendicular to the GT ray) and along-ray error of simple translation references, GT visible masks.
 box: the mask box centre's ray at the median depth; cen: the visible points' 3D centroid."""
 import json, sys, numpy as np, cv2
+from sphpose_cli.geometry.camera import depth_to_points
 data = sys.argv[1]
 names = {1:'bowl',2:'foam_brick',3:'clamp',4:'print_box',5:'drill',6:'mug'}
 info = json.load(open(f'{data}/models/models_info.json'))
@@ -15,8 +16,8 @@ for sc in (1, 2):
             m = cv2.imread(f'{d}/mask_visib/{int(im):06d}_{j:06d}.png', 0) > 0
             v = m & (dep > 0)
             if v.sum() < 10: continue
-            ys, xs = np.nonzero(v); z = dep[v]
-            P = np.stack([(xs - K[0, 2]) / K[0, 0] * z, (ys - K[1, 2]) / K[1, 1] * z, z], 1)
+            P, rc = depth_to_points(dep, K, v)
+            ys, xs, z = rc[:, 0], rc[:, 1], P[:, 2]
             tg = np.array(g['cam_t_m2c'], float); ray = tg / np.linalg.norm(tg)
             diam = info[str(g['obj_id'])]['diameter']
             x0, x1, y0, y1 = xs.min(), xs.max(), ys.min(), ys.max()

@@ -125,21 +125,6 @@ def rotation_about(axis: str, angle: float) -> np.ndarray:
     return R
 
 
-def axis_aligned_rotations() -> list[np.ndarray]:
-    """The 24 rotations that permute the coordinate axes (signed permutations, det +1)."""
-    import itertools
-
-    out = []
-    for perm in itertools.permutations(range(3)):
-        for signs in itertools.product((1, -1), repeat=3):
-            R = np.zeros((3, 3))
-            for r, (c, s) in enumerate(zip(perm, signs)):
-                R[r, c] = s
-            if np.linalg.det(R) > 0:
-                out.append(R)
-    return out
-
-
 def maps_onto_itself(mesh: Mesh, R: np.ndarray, t=(0.0, 0.0, 0.0), tol: float = 1e-7) -> bool:
     """Whether ``x -> R @ x + t`` (R (3, 3), t (3,) metres) maps the mesh onto itself.
 
