@@ -134,6 +134,9 @@ class SphereConfig(Section):
         head: "sphere" (correlation on the SO(3) grid, CE loss) or "mlp" (6D regression; the
             ablation's "MLP" column).
         grid: G, samples per Euler angle; G^3 output rotations (10, 20, 60, 120).
+        readout_grid: at inference, the coarse rotation is the argmax of the same band-limited
+            output on this finer grid (ours; 0 = ``grid``, the paper's); training, the loss, the
+            hypotheses' cells keep ``grid``.
         lmax: bandwidth L of every spherical layer.
         proj_channels: channels after the 1x1 conv, projected onto the hemisphere.
         proj_bandwidth: Driscoll-Healy bandwidth b of the hemisphere grid (2b x 2b sphere grid,
@@ -156,6 +159,7 @@ class SphereConfig(Section):
 
     head: str = "sphere"
     grid: int = 20
+    readout_grid: int = 0
     lmax: int = 10
     proj_channels: int = 32
     proj_bandwidth: int = 24
@@ -173,6 +177,8 @@ class SphereConfig(Section):
             self.so3_channels = tuple(self.so3_channels)
         check.one_of(self.key("head"), self.head, ("sphere", "mlp"))
         check.one_of(self.key("grid"), self.grid, SPHERE_GRIDS)
+        if self.readout_grid:
+            check.one_of(self.key("readout_grid"), self.readout_grid, SPHERE_GRIDS)
         check.at_least(self.key("lmax"), self.lmax, 1)
         check.positive(self.key("proj_channels"), self.proj_channels, integer=True)
         check.at_least(self.key("proj_bandwidth"), self.proj_bandwidth, self.lmax + 1)
@@ -227,6 +233,11 @@ class GraphConfig(Section):
             more than this factor (≥ 1) is replaced by the 3D-vote fit (``fitting.fit_pose_rgb``).
         icp_max_corr_m, icp_max_iter: ICP correspondence distance (metres) and iterations (ICP
             itself is switched by ``model.icp``).
+        icp_start_corr_m: ICP's first correspondence distance, metres; above
+            ``icp_max_corr_m`` it shrinks from this to that over the first half of the iterations
+            (``fitting.icp_radii``); 0 = one fixed distance.
+        icp_visible: ICP matches the depth only to the model points facing the camera
+            (re-selected under the current pose; ``poses.icp_to_depth``; needs model normals).
     Misc:
         mean_depth_m: plane depth used without a depth map (the dataset's mean object depth,
             metres; the dataset manifest overrides it).
@@ -254,6 +265,8 @@ class GraphConfig(Section):
     pnp_max_depth_ratio: float = 2.0
     icp_max_corr_m: float = 0.02
     icp_max_iter: int = 50
+    icp_start_corr_m: float = 0.0
+    icp_visible: bool = False
     mean_depth_m: float = 0.8
     eval_seed: int = 0
 
@@ -277,6 +290,7 @@ class GraphConfig(Section):
         for name in ("fit_inlier_m", "pnp_reproj_px", "icp_max_corr_m", "mean_depth_m"):
             check.positive(k(name), getattr(self, name))
         check.at_least(k("pnp_max_depth_ratio"), self.pnp_max_depth_ratio, 1, integer=False)
+        check.at_least(k("icp_start_corr_m"), self.icp_start_corr_m, 0, integer=False)
         check.at_least(k("eval_seed"), self.eval_seed, 0)
 
     @property

@@ -43,6 +43,9 @@ class ModelConfig(Section):
         vertex features and coordinates) appended to every vertex's input (ours; 0 = off).
     t_from_centre: with depth, the translation puts the model's centre keypoint on the voted
         centre (the rotation still comes from the robust keypoint fit); off: the fit's own t.
+    t_align: with depth at inference, the keypoint fit's translation re-centred on the masked depth
+        under its rotation, before ICP (ours; ``poses.centroid_translation``): ``none`` | ``centroid``
+        (all three axes) | ``ray`` (only along the viewing ray).
     mask_depth_band: with depth at inference, predicted-mask pixels farther than this many object
         diameters from the mask's median depth are dropped (0 = off; never for oracle masks).
     chamfer_points: camera-facing GT points per instance for the Chamfer loss.
@@ -66,6 +69,7 @@ class ModelConfig(Section):
     hypothesis_free_space: weight (≥ 0) of the free-space violation in a hypothesis' score: the
         fraction of its posed model points that would hide depth observed more than
         ``hypothesis_inlier_m`` behind them (``model/hypotheses.py``); 0 = fitness alone.
+    hypothesis_visible: a candidate's depth fitness counts only its camera-facing model points.
     hypothesis_twins: also verify each candidate's geometric twins, the turns about the model's
         box axes that map its surface onto itself (a box's flips; ``model/colour.py``).
     hypothesis_colour: weight (≥ 0) of the colour term that picks among a candidate's twins: the
@@ -125,6 +129,7 @@ class ModelConfig(Section):
     kp_relative: bool = True
     global_feature: int = 0
     t_from_centre: bool = True
+    t_align: str = "none"
     mask_depth_band: float = 0.0
     chamfer_points: int = 1000
     loss_points: int = 500
@@ -139,6 +144,7 @@ class ModelConfig(Section):
     hypothesis_colour: float = 0.0
     hypothesis_colour_tol: float = 0.1
     hypothesis_twins: bool = False
+    hypothesis_visible: bool = False
     crop_input: str = "features"
     zoom_size: int = 64
     zoom_widths: tuple[int, int, int] = (16, 48, 64)
@@ -154,30 +160,24 @@ class ModelConfig(Section):
         k = self.key
         for name, allowed in (("regression", ("graph", "cnn")), ("target", ("keypoints", "parameter")),
                               ("sampler", SAMPLERS), ("crop_input", ("features", "image")),
-                              ("graph_frame", ("camera", "coarse")),
+                              ("graph_frame", ("camera", "coarse")), ("t_align", ("none", "centroid", "ray")),
                               ("base_centre", ("regress", "softargmax", "softargmax_detached"))):
             check.one_of(k(name), getattr(self, name), allowed)
         for name in ("use_sphere", "use_depth", "refine", "icp", "oracle_masks", "coarse_feature",
                      "kp_relative", "t_from_centre", "kp_anchor", "base_spatial", "centre_field", "crop_classify",
-                     "hypothesis_twins"):
+                     "hypothesis_twins", "hypothesis_visible"):
             check.flag(k(name), getattr(self, name))
         check.at_least(k("crop_size"), self.crop_size, 4)
-        check.at_least(k("crop_margin"), self.crop_margin, 0, integer=False)
-        check.positive(k("kp_clamp"), self.kp_clamp)
-        check.at_least(k("global_feature"), self.global_feature, 0)
-        check.at_least(k("mask_depth_band"), self.mask_depth_band, 0, integer=False)
-        check.positive(k("chamfer_points"), self.chamfer_points, integer=True)
-        check.positive(k("loss_points"), self.loss_points, integer=True)
-        check.at_least(k("min_mask_px"), self.min_mask_px, 0)
-        check.at_least(k("max_train_instances"), self.max_train_instances, 0)
-        check.at_least(k("max_graph_instances"), self.max_graph_instances, 0)
         check.at_least(k("hypotheses"), self.hypotheses, 1)
-        check.positive(k("hypothesis_nms_cells"), self.hypothesis_nms_cells)
-        check.positive(k("hypothesis_inlier_m"), self.hypothesis_inlier_m)
-        check.at_least(k("hypothesis_free_space"), self.hypothesis_free_space, 0, integer=False)
-        check.at_least(k("hypothesis_colour"), self.hypothesis_colour, 0, integer=False)
-        check.positive(k("hypothesis_colour_tol"), self.hypothesis_colour_tol)
-        check.at_least(k("class_seg_weight"), self.class_seg_weight, 0, integer=False)
+        for name in ("global_feature", "min_mask_px", "max_train_instances", "max_graph_instances"):
+            check.at_least(k(name), getattr(self, name), 0)
+        for name in ("chamfer_points", "loss_points"):
+            check.positive(k(name), getattr(self, name), integer=True)
+        for name in ("kp_clamp", "hypothesis_nms_cells", "hypothesis_inlier_m", "hypothesis_colour_tol"):
+            check.positive(k(name), getattr(self, name))
+        for name in ("crop_margin", "mask_depth_band", "hypothesis_free_space", "hypothesis_colour",
+                     "class_seg_weight"):
+            check.at_least(k(name), getattr(self, name), 0, integer=False)
         if isinstance(self.zoom_widths, list):
             self.zoom_widths = tuple(self.zoom_widths)
         if check.number(k("zoom_size"), self.zoom_size, integer=True) < 16 or self.zoom_size % 8:

@@ -71,3 +71,15 @@ def depth_to_points(depth_m: np.ndarray, K: np.ndarray, mask: np.ndarray | None 
     uv = np.stack([cols, rows], axis=1).astype(np.float64)
     pts = backproject(uv, depth_m[rows, cols].astype(np.float64), K)
     return pts, np.stack([rows, cols], axis=1)
+
+
+def facing_camera(normals: np.ndarray, pts_m: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(M,) bool: the model points whose outward normal faces the camera under ``(R_m2c, t_m2c)``,
+    ``n · (c − p) > 0`` with ``c = −Rᵀ t`` the camera centre in the model frame (no occlusion test).
+
+    Args:
+        normals: (M, 3) unit outward normals and pts_m: (M, 3) metres, both model frame;
+        R: (3, 3); t: (3,) metres.
+    """
+    c = -np.asarray(R, np.float64).T @ np.asarray(t, np.float64)
+    return np.einsum("ij,ij->i", np.asarray(normals, np.float64), c - np.asarray(pts_m, np.float64)) > 0

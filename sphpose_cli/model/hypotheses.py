@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
-from sphpose_cli.geometry.camera import project, transform_points
+from sphpose_cli.geometry.camera import facing_camera, project, transform_points
 from sphpose_cli.geometry.torch_rotations import geodesic_angle
 from sphpose_cli.model.colour import chromaticity, colour_fitness
 from sphpose_cli.model.sphere.so3grid import grid_rotations
@@ -131,7 +131,8 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
                   model_pts: np.ndarray, centre_m: np.ndarray, cfg, fit,
                   view: tuple[np.ndarray, np.ndarray] | None = None,
                   colour: tuple[np.ndarray, np.ndarray] | None = None,
-                  twins: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+                  twins: np.ndarray | None = None,
+                  normals: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, int]:
     """The best-explained of the pipeline's pose and the rotation hypotheses.
 
     Args:
@@ -149,6 +150,9 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
             every candidate ``(R, t)`` above also gives ``R · R_sym`` (the same centre; it places
             the same surface, so it is scored as it is and ``fit`` only once chosen), after all of
             them; a candidate and its twins form a group.
+        normals: (M, 3) the model points' outward normals: with ``model.hypothesis_visible`` a
+            candidate's fitness counts only the model points facing the camera under it (a pose
+            too near the camera no longer explains the seen surface with its far side).
     Returns:
         (R_m2c, t_m2c, index of the chosen candidate). The score is the :func:`depth_fitness`
         fitness at ``model.hypothesis_inlier_m`` minus ``model.hypothesis_free_space`` times the
@@ -175,7 +179,12 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
                 cands.append((R0_ @ S, c - R0_ @ S @ centre_m))
                 group.append(g)
     tree = cKDTree(np.asarray(model_pts, np.float64))
-    keys = [depth_fitness(tree, obs, R, t, m.hypothesis_inlier_m) for R, t in cands]
+    def fitness(R, t):
+        facing = facing_camera(normals, model_pts, R, t) if m.hypothesis_visible and normals is not None else None
+        seen = tree if facing is None or facing.sum() < 10 else cKDTree(np.asarray(model_pts, np.float64)[facing])
+        return depth_fitness(seen, obs, R, t, m.hypothesis_inlier_m)
+
+    keys = [fitness(R, t) for R, t in cands]
     w_free = float(m.hypothesis_free_space) if view is not None else 0.0
     geo = [k[0] - (w_free * free_space_violation(model_pts, R, t, view[0], view[1], m.hypothesis_inlier_m)
                    if w_free > 0 else 0.0) for k, (R, t) in zip(keys, cands)]

@@ -133,6 +133,10 @@ class DatasetMeta:
             cache[int(obj_id)] = geometric_twins(self.model_points[int(obj_id)], self.diameters_m[int(obj_id)])
         return cache[int(obj_id)]
 
+    def normals(self, obj_id: int) -> np.ndarray | None:
+        """(N, 3) the outward normals at :attr:`model_points` ``[obj_id]``, or None (none kept)."""
+        return None if self.model_normals is None else self.model_normals[int(obj_id)]
+
     def with_colours(self, ds) -> "DatasetMeta":
         """This meta with :attr:`model_colours` (read from ``ds``'s models when absent; in place)."""
         if self.model_colours is None:
@@ -183,7 +187,7 @@ class DatasetMeta:
         See :func:`visible_surface_points`; ``R_m2c`` (3, 3), ``t_m2c`` (3,) metres, ``K`` (3, 3).
         Returns (n, 3) float32 metres, camera frame.
         """
-        nrm = None if self.model_normals is None else self.model_normals[obj_id]
+        nrm = self.normals(obj_id)
         return visible_surface_points(self.model_points[obj_id], nrm, R_m2c, t_m2c, K, n, rng,
                                       self.diameters_m[obj_id]).astype(np.float32)
 
@@ -233,12 +237,8 @@ def sample_model_surface(mesh, n: int, seed: int) -> tuple[np.ndarray, np.ndarra
 def visible_surface_points(pts_m: np.ndarray, normals: np.ndarray | None, R_m2c: np.ndarray,
                            t_m2c: np.ndarray, K: np.ndarray, n: int, rng: np.random.Generator,
                            diameter_m: float) -> np.ndarray:
-    """Surface points seen by the camera: front-facing and unoccluded by the object itself.
-
-    Front-facing: ``(R n)·(−x_c) > 0`` (skipped without normals). Self-occlusion: a point z-buffer
-    in the image, cells chosen so that about 4 points fall in each; a point is visible when its
-    depth is within ``0.05 · diameter`` of the nearest point in its cell. Fixed count ``n``
-    (drawn with replacement if fewer are visible).
+    """Surface points seen by the camera: front-facing and unoccluded by the object itself
+    (:func:`visible_surface_mask`). Fixed count ``n`` (drawn with replacement if fewer are visible).
 
     Args:
         pts_m: (N, 3) model points, metres, model frame; normals: (N, 3) or None.
@@ -246,6 +246,22 @@ def visible_surface_points(pts_m: np.ndarray, normals: np.ndarray | None, R_m2c:
         n: points returned; rng: numpy Generator; diameter_m: object diameter, metres.
     Returns:
         (n, 3) float64 metres, camera frame.
+    """
+    x = transform_points(np.asarray(pts_m, np.float64), np.asarray(R_m2c, np.float64), t_m2c)
+    vis = x[visible_surface_mask(pts_m, normals, R_m2c, t_m2c, K, diameter_m)]
+    idx = rng.choice(len(vis), size=n, replace=len(vis) < n)
+    return vis[idx]
+
+
+def visible_surface_mask(pts_m: np.ndarray, normals: np.ndarray | None, R_m2c: np.ndarray,
+                         t_m2c: np.ndarray, K: np.ndarray, diameter_m: float) -> np.ndarray:
+    """(N,) bool: the model points the camera sees under the pose (arguments as
+    :func:`visible_surface_points`).
+
+    Front-facing: ``(R n)·(−x_c) > 0`` (skipped without normals). Self-occlusion: a point z-buffer
+    in the image, cells chosen so that about 4 points fall in each; a point is visible when its
+    depth is within ``0.05 · diameter`` of the nearest point in its cell. Never empty: with fewer
+    than 4 front-facing points, those in front of the camera (else all) are candidates.
     """
     R = np.asarray(R_m2c, np.float64)
     x = transform_points(np.asarray(pts_m, np.float64), R, t_m2c)
@@ -265,9 +281,9 @@ def visible_surface_points(pts_m: np.ndarray, normals: np.ndarray | None, R_m2c:
     _, inv = np.unique(key, return_inverse=True)
     zmin = np.full(inv.max() + 1, np.inf)
     np.minimum.at(zmin, inv, cand[:, 2])
-    vis = cand[cand[:, 2] <= zmin[inv] + 0.05 * diameter_m]
-    idx = rng.choice(len(vis), size=n, replace=len(vis) < n)
-    return vis[idx]
+    out = np.zeros(len(x), bool)
+    out[np.flatnonzero(keep)[cand[:, 2] <= zmin[inv] + 0.05 * diameter_m]] = True
+    return out
 
 
 def dataset_image_size(ds) -> tuple[int, int]:

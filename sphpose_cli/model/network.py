@@ -361,15 +361,15 @@ class PoseNet(nn.Module):
             extra = dict(rgb=rgb_np[o["b"]], model_rgb=self.meta.model_colours[obj]) if colour else {}
             o["R"], o["t"] = final_pose(out, i, o["mask"], K_np[o["b"]], None if depth_np is None else depth_np[o["b"]],
                                         self.kp_model[ci].cpu().double().numpy(), float(self.diam[ci]),
-                                        self.meta.model_points[obj], cfg, **extra,
+                                        self.meta.model_points[obj], cfg, **extra, model_nrm=self.meta.normals(obj),
                                         twins=self.meta.twins(obj) if m.hypothesis_twins else None)
         tick("voting_fitting")
         n = len(objs)
         for i, o in enumerate(objs):
             timing = {"segmentation": t_seg, **{k: v / n for k, v in times.items()}}
             results[o["b"]].append(Detection(obj_id=self.meta.obj_of(o["cls"]), score=float(o["score"]),
-                                             R_m2c=o["R"], t_m2c=o["t"],
-                                             R_coarse=_np(out["R_coarse"][i]), mask=o["mask"], timings=timing))
+                                             R_m2c=o["R"], t_m2c=o["t"], R_coarse=_np(out["R_coarse"][i]),
+                                             mask=o["mask"], timings=timing))
         return results
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 
 from sphpose_cli.errors import SphposeError
-from sphpose_cli.geometry.camera import depth_to_points
+from sphpose_cli.geometry.camera import depth_to_points, facing_camera, project
 from sphpose_cli.model.graph import fit_pose, fit_pose_rgb, icp, params_to_pose, points_in_mask, vote_keypoints
 from sphpose_cli.model.hypotheses import verified_pose
 
@@ -25,7 +25,7 @@ def _np(x: torch.Tensor) -> np.ndarray:
 def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.ndarray | None,
                kp_model: np.ndarray, diam_m: float, model_pts: np.ndarray, cfg,
                rgb: np.ndarray | None = None, model_rgb: np.ndarray | None = None,
-               twins: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+               twins: np.ndarray | None = None, model_nrm: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(R_m2c (3, 3), t_m2c (3,) metres) of object ``i`` of ``out``.
 
     Args:
@@ -36,6 +36,7 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
         rgb: (H, W, 3) float in [0, 1], the image, and model_rgb: (M, 3) in [0, 1], the model
             points' albedo — the verification's colour term (``model.hypothesis_colour``).
         twins: (S, 3, 3) the model's geometric twins (``model.hypothesis_twins``).
+        model_nrm: (M, 3) the model points' outward normals (ICP with ``graph.icp_visible``).
 
     ``model.refine=false``: the coarse rotation with the baseline head's translation when the
     network has one (trained with refine off); a network trained with refinement and
@@ -47,35 +48,95 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
     :func:`~sphpose_cli.model.hypotheses.verified_pose` (at least 10 masked depth points, else
     the pose above is kept).
     """
-    R, t = pipeline_pose(out, i, mask, K, depth_m, kp_model, diam_m, model_pts, cfg)
+    R, t = pipeline_pose(out, i, mask, K, depth_m, kp_model, diam_m, model_pts, cfg, model_nrm)
     if "R_hyp" in out and depth_m is not None:
         obs, rc = depth_to_points(depth_m, K, mask)
         if len(obs) >= 10:
             colour = None if rgb is None or model_rgb is None else (model_rgb, rgb[rc[:, 0], rc[:, 1], :3])
             R, t, _ = verified_pose((R, t), out["R_hyp"][i], obs, model_pts, kp_model[-1], cfg,
-                                    lambda o, p, R0, t0: icp_to_depth(o, p, R0, t0, cfg.graph), (depth_m, K),
-                                    colour=colour, twins=twins)
+                                    lambda o, p, R0, t0: icp_to_depth(o, p, R0, t0, cfg.graph, model_nrm), (depth_m, K),
+                                    colour=colour, twins=twins, normals=model_nrm)
     return R, t
 
 
 def pipeline_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.ndarray | None,
-                  kp_model: np.ndarray, diam_m: float, model_pts: np.ndarray, cfg) -> tuple[np.ndarray, np.ndarray]:
+                  kp_model: np.ndarray, diam_m: float, model_pts: np.ndarray, cfg,
+                  model_nrm: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The pipeline's pose (the paper's, today's output): :func:`final_pose` without ``R_hyp``."""
     if not cfg.model.refine:
         R_c = _np(out["R_coarse"][i])
         if "base_t" in out:
             return R_c, _np(out["base_t"][i])
-        R, t = refined_pose(out, i, mask, K, depth_m, kp_model, diam_m, model_pts, cfg, icp_ok=False)
+        R, t = refined_pose(out, i, mask, K, depth_m, kp_model, diam_m, model_pts, cfg, icp_ok=False,
+                            model_nrm=model_nrm)
         c = kp_model[-1]                                                # the model's centre keypoint
         return R_c, R @ c + t - R_c @ c
-    return refined_pose(out, i, mask, K, depth_m, kp_model, diam_m, model_pts, cfg)
+    return refined_pose(out, i, mask, K, depth_m, kp_model, diam_m, model_pts, cfg, model_nrm=model_nrm)
+
+
+def weighted_median(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Per-column weighted median of x (N, D) with weights w (N,) ≥ 0 (sum > 0): the smallest
+    value whose cumulative weight reaches half the total. Returns (D,)."""
+    order = np.argsort(x, axis=0)
+    cw = np.cumsum(np.asarray(w, np.float64)[order], axis=0)
+    pick = (cw >= 0.5 * cw[-1]).argmax(axis=0)
+    return np.take_along_axis(x, order, 0)[pick, np.arange(x.shape[1])]
+
+
+def centroid_translation(obs: np.ndarray, mask: np.ndarray, K: np.ndarray, model_pts: np.ndarray,
+                         normals: np.ndarray | None, R: np.ndarray, t: np.ndarray, diam_m: float,
+                         rounds: int = 3, along_ray: bool = False, centre_m=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """``t_m2c`` re-centred on the depth under the rotation ``R`` (``model.t_align=centroid``).
+
+    The per-axis median of the observed points is matched with that of the model surface the pose
+    shows *inside the mask* (:func:`~sphpose_cli.model.meta.visible_surface_mask`, projected
+    and kept where the mask is; so an occluder hides as much of the model as of the object), and
+    ``t`` is shifted by the difference; visibility changes with ``t``, so ``rounds`` times. The
+    model's points sample its area uniformly, a depth image its projected area: each visible
+    model point weighs ``|cos θ| / z²`` (θ between its normal and the ray; 1 / z² without normals).
+
+    Args:
+        obs: (N, 3) masked depth points, metres, camera frame. mask: (H, W) bool. K: (3, 3).
+        model_pts: (M, 3) metres, model frame; normals: (M, 3) or None. R: (3, 3), t: (3,)
+            metres, ``R_m2c, t_m2c``. diam_m: diameter, metres.
+        along_ray: keep only the shift's component along the ray through the model's centre
+            ``centre_m`` (3,) metres model frame (``model.t_align=ray``): an occluder, which the
+            mask cuts the model's points by, leaves the depth nearly right but the lateral median
+            ambiguous.
+    Returns:
+        (3,) float64 metres; ``t`` unchanged when fewer than 10 model points land in the mask.
+    """
+    from sphpose_cli.model.meta import visible_surface_mask
+
+    H, W = mask.shape
+    R, t = np.asarray(R, np.float64), np.asarray(t, np.float64).copy()
+    target = np.median(np.asarray(obs, np.float64), axis=0)
+    for _ in range(rounds):
+        seen = visible_surface_mask(model_pts, normals, R, t, K, diam_m)
+        x = np.asarray(model_pts, np.float64)[seen] @ R.T + t
+        uv = np.rint(project(x, K)).astype(np.int64)
+        ok = (uv[:, 0] >= 0) & (uv[:, 0] < W) & (uv[:, 1] >= 0) & (uv[:, 1] < H) & (x[:, 2] > 1e-6)
+        ok[ok] = mask[uv[ok, 1], uv[ok, 0]]
+        if ok.sum() < 10:
+            break
+        w = 1.0 / x[ok, 2] ** 2
+        if normals is not None:
+            n = np.asarray(normals, np.float64)[seen][ok] @ R.T
+            w = w * np.abs(np.einsum("ij,ij->i", n, x[ok])) / np.linalg.norm(x[ok], axis=1)
+        shift = target - weighted_median(x[ok], w + 1e-12)
+        if along_ray:
+            ray = (R @ np.asarray(centre_m, np.float64) + t)
+            ray = ray / np.linalg.norm(ray)
+            shift = ray * float(shift @ ray)
+        t = t + shift
+    return t
 
 
 def refined_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.ndarray | None,
                  kp_model: np.ndarray, diam_m: float, model_pts: np.ndarray, cfg,
-                 icp_ok: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """The refined pose of object ``i`` (arguments as :func:`final_pose`; ``icp_ok=False``
-    skips ICP)."""
+                 icp_ok: bool = True, model_nrm: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The refined pose of object ``i`` (arguments as :func:`final_pose`): the keypoint fit, then
+    with depth ``model.t_align`` and ICP (``model.icp``; ``icp_ok=False`` skips it)."""
     m, g = cfg.model, cfg.graph
     if "heads" not in out:                       # cnn × parameter: the baseline is the pose
         return _np(out["base_R"][i]), _np(out["base_t"][i])
@@ -96,19 +157,36 @@ def refined_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np
             R, t = fit_pose_rgb(kp_model, kp_cam, K, g.pnp_reproj_px, g.fit_inlier_m, g.pnp_max_depth_ratio)
     except SphposeError:                         # PnP found no consensus: keep the coarse R
         R, t = _np(out["R_coarse"][i]).astype(np.float64), kp_cam[-1]
-    if icp_ok and m.icp and depth_m is not None:
-        obs, _ = depth_to_points(depth_m, K, mask)
-        if len(obs) >= 10:
-            R, t = icp_to_depth(obs, model_pts, R, t, g)
+    obs = depth_to_points(depth_m, K, mask)[0] if depth_m is not None else np.zeros((0, 3))
+    if m.t_align != "none" and len(obs) >= 10:
+        t = centroid_translation(obs, mask, K, model_pts, model_nrm, R, t, diam_m,
+                                 along_ray=m.t_align == "ray", centre_m=kp_model[-1])
+    if icp_ok and m.icp and len(obs) >= 10:
+        R, t = icp_to_depth(obs, model_pts, R, t, g, model_nrm)
     return np.asarray(R, np.float64), np.asarray(t, np.float64)
 
 
 def icp_to_depth(obs: np.ndarray, model_pts: np.ndarray, R: np.ndarray, t: np.ndarray,
-                 g) -> tuple[np.ndarray, np.ndarray]:
+                 g, normals: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """ICP of the pose (R, t) against observed points obs (N, 3) metres camera frame, for the
     model points (M, 3) metres model frame; ``g`` the graph config (``icp_max_corr_m``,
-    ``icp_max_iter``). Returns the refined (R_m2c (3, 3), t_m2c (3,))."""
-    # Observed → model: every depth point finds its nearest model point, so the model's
-    # hidden back side (absent from the depth) pulls nothing; then invert.
-    Ri, ti = icp(obs, model_pts, R.T, -R.T @ t, g.icp_max_corr_m, g.icp_max_iter)
-    return Ri.T, -Ri.T @ ti
+    ``icp_max_iter``, ``icp_start_corr_m``, ``icp_visible``). Returns the refined
+    (R_m2c (3, 3), t_m2c (3,)).
+
+    With ``g.icp_visible`` and the model's normals (M, 3), the depth is matched only to the
+    model points facing the camera, re-selected under the current pose in three rounds of a
+    third of the iterations each: a pose too near the camera otherwise settles with the seen
+    surface on the model's far side (the depth points are nearest to it)."""
+    rounds = 3 if g.icp_visible and normals is not None else 1
+    iters = max(int(g.icp_max_iter) // rounds, 1)
+    for r in range(rounds):
+        pts = model_pts
+        if rounds > 1:
+            facing = facing_camera(normals, model_pts, R, t)
+            pts = model_pts[facing] if facing.sum() >= 10 else model_pts
+        # Observed → model: every depth point finds its nearest model point, so the model's
+        # hidden back side (absent from the depth) pulls nothing; then invert.
+        Ri, ti = icp(obs, pts, R.T, -R.T @ t, g.icp_max_corr_m, iters,
+                     start_corr_m=g.icp_start_corr_m if r == 0 else 0.0)
+        R, t = Ri.T, -Ri.T @ ti
+    return R, t

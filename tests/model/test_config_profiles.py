@@ -29,7 +29,7 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: (session 9): mini 4613c87cf293, small bce98c460843, paper 8cdf83455f67.
 #: Before colour and twins in the verification (session 10): mini 5d401b6badc5, small 773474e21b30,
 #: paper 01ac4da2cd22; before model.base_centre: mini 9e84e873bda5, small 885673c1f48d, paper 7243711d010a.
-HASHES = {"mini": "572337c0d425", "small": "df62756da06d", "paper": "fcc812d7c56c"}
+HASHES = {"mini": "d28e03def67e", "small": "21c51ed63005", "paper": "ba775b7a59c6"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
@@ -37,8 +37,9 @@ HASHES = {"mini": "572337c0d425", "small": "df62756da06d", "paper": "fcc812d7c56
 #: before model.graph_frame: mini f981108375d5, small 11dd8184b709, paper 01968b221f10;
 #: before the class head: mini 5bc4094ecf84, small 7b98ac694890, paper 8cdf83455f67;
 #: before colour and twins in the verification: mini 383aa4f00a82, small 3a5376227945, paper 01ac4da2cd22;
-#: before model.base_centre: mini 6168e2ea0714, small 21d237a85c50, paper 7243711d010a)
-OLD_HASHES = {"mini": "bbdb51697ead", "small": "b8c933049340", "paper": "fcc812d7c56c"}
+#: before model.base_centre: mini 6168e2ea0714, small 21d237a85c50, paper 7243711d010a;
+#: before session 11's ICP, alignment and readout keys: mini bbdb51697ead, small b8c933049340, paper fcc812d7c56c)
+OLD_HASHES = {"mini": "89907e0d6f4e", "small": "07e2691a5b2f", "paper": "ba775b7a59c6"}
 
 
 #: the CPU profiles' training recipe (issue #13): zoom-in crops of the image through an object CNN,
@@ -49,7 +50,9 @@ _RECIPE = {"data.inplane_rot_deg": 180.0, "sphere.norm": True, "model.crop_input
            "model.max_graph_instances": 8, "train.batch_size": 16,
            "seg.in_depth": True, "loss.seg_dice": 1.0, "model.base_spatial": True, "loss.w_trans": 1.0,
            # how the verification (model.hypotheses > 1) reads colour: among a pose's twins (session 10)
-           "model.hypothesis_twins": True, "model.hypothesis_colour": 1.0}
+           "model.hypothesis_twins": True, "model.hypothesis_colour": 1.0,
+           # ICP against the camera-facing model points, coarse to fine (session 11)
+           "graph.icp_visible": True, "graph.icp_start_corr_m": 0.05, "model.t_align": "ray"}
 MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 1000, "train.object_seg_frames": 4,
                "train.epochs": 7, "train.val_every": 7}
 SMALL_RECIPE = {**_RECIPE, "train.object_steps": 2000, "train.object_seg_frames": 8, "train.epochs": 13,
@@ -79,7 +82,11 @@ NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.h
               # colour and geometric twins in the verification (issue #13, session 10; inference keys)
               "model.hypothesis_colour": 0.0, "model.hypothesis_colour_tol": 0.1, "model.hypothesis_twins": False,
               # the baseline head's centre by a heatmap's soft-argmax (session 10; off by default)
-              "model.base_centre": "regress"}
+              "model.base_centre": "regress",
+              # ICP and the verification read the visible surface; the depth-aligned translation, a
+              # finer readout of the spherical head (session 11; inference keys, off by default)
+              "graph.icp_visible": False, "graph.icp_start_corr_m": 0.0, "model.hypothesis_visible": False,
+              "model.t_align": "none", "sphere.readout_grid": 0}
 #: deliberate changes of the CPU profiles since the golden (issue #13: the training recipe that
 #: learns poses in the demo's budget; docs/network.md, "What our own choices bought")
 PROFILE_CHANGES = {"mini": MINI_RECIPE, "small": SMALL_RECIPE, "paper": {}}
@@ -122,7 +129,8 @@ def test_an_old_resolved_config_reads_as_it_was_trained(profile):
                                                               if isinstance(d, dict) for k in d}
     assert set(NEW_FIELDS) - {"model.hypotheses", "model.hypothesis_nms_cells",
                               "model.hypothesis_inlier_m", "model.hypothesis_free_space", "model.hypothesis_colour",
-                              "model.hypothesis_colour_tol", "model.hypothesis_twins"} <= set(SINCE_KEYS)
+                              "model.hypothesis_colour_tol", "model.hypothesis_twins", "model.hypothesis_visible",
+                              "model.t_align", "sphere.readout_grid"} <= set(SINCE_KEYS)
 
 
 def test_profile_hashes_are_pinned():

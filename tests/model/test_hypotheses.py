@@ -117,6 +117,38 @@ def test_free_space_breaks_a_tie_that_fitness_alone_leaves():
     assert j == 1
 
 
+def test_visible_fitness_rejects_a_pose_that_explains_the_seen_face_with_its_far_side():
+    # a 10 × 6 × 3 cm box whose near face is seen; the pipeline's pose is 3 cm too near the
+    # camera, which lays the model's far face on the seen one: counted with all its points it
+    # explains the depth as well as the true pose does; counted with the faces that face the
+    # camera (``model.hypothesis_visible``) it explains none of it
+    rng = np.random.default_rng(0)
+    half = np.array([0.05, 0.03, 0.015])
+    pts, nrm = [], []
+    for ax in range(3):
+        for sgn in (-1.0, 1.0):
+            p = rng.uniform(-half, half, size=(400, 3))
+            p[:, ax] = sgn * half[ax]
+            pts.append(p)
+            nrm.append(np.tile(np.eye(3)[ax] * sgn, (400, 1)))
+    model, normals = np.concatenate(pts), np.concatenate(nrm)
+    t_true = np.array([0.0, 0.0, 0.8])
+    seen = rng.uniform(-half, half, size=(300, 3))
+    seen[:, 2] = -half[2]
+    obs = seen + t_true                                                     # the near face, camera frame
+    near = (np.eye(3), t_true - [0.0, 0.0, 0.03])
+    cfg = with_inference_overrides(load_config("mini"), ["model.hypothesis_visible=true"])
+    args = (np.eye(3)[None], obs, model, np.zeros(3), cfg, lambda o, p, R0, t0: (R0, t_true))
+    tree = cKDTree(model)
+    f_near = depth_fitness(tree, obs, *near, cfg.model.hypothesis_inlier_m)[0]
+    f_true = depth_fitness(tree, obs, np.eye(3), t_true, cfg.model.hypothesis_inlier_m)[0]
+    assert f_near > 0.9 and f_true > 0.9                                   # all points: the trap
+    _, t, j = verified_pose(near, *args, normals=normals)
+    assert j == 1 and np.array_equal(t, t_true)
+    facing = cKDTree(model[normals[:, 2] < -0.5])
+    assert depth_fitness(facing, obs, *near, cfg.model.hypothesis_inlier_m)[0] == 0.0
+
+
 def test_the_pipeline_pose_wins_ties_and_is_kept_unchanged():
     model, R_true, t_true, obs, flip = _scene()
     cfg = load_config("mini")
@@ -196,7 +228,7 @@ def test_one_hypothesis_is_the_pipeline_bit_for_bit(tiny, monkeypatch, extra):
     batch = tiny.batch()
     assert net.cfg.model.hypotheses == 1
     got = _predict(net, batch)
-    monkeypatch.setattr(network, "final_pose", lambda *a, **kw: pipeline_pose(*a))   # the path without the feature
+    monkeypatch.setattr(network, "final_pose", lambda *a, **kw: pipeline_pose(*a, model_nrm=kw.get("model_nrm")))  # without it
     monkeypatch.setattr(network, "hypothesis_rotations", None)    # never called with K = 1
     want = _predict(net, batch)
     for dg, dw in zip(got[0] + got[1], want[0] + want[1]):

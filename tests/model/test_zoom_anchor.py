@@ -102,7 +102,11 @@ def test_anchored_keypoints_with_zero_residual_give_the_coarse_pose(tiny):
 
 def assert_zero_residual_gives_the_coarse_pose(net, cfg, batch):
     """With the decoder's output layer zeroed, the fitted pose of every object of ``batch`` is
-    (R_coarse, t_coarse) (eval mode; ``net`` has ``model.kp_anchor`` and a baseline head)."""
+    (R_coarse, t_coarse) (eval mode; ``net`` has ``model.kp_anchor`` and a baseline head): the
+    keypoint fit, before the translation's depth alignment (``model.t_align``)."""
+    from sphpose_cli.config import with_inference_overrides
+
+    cfg = with_inference_overrides(cfg, ["model.t_align=none"])
     net.eval()
     for p in net.decoder.groups[-1][-1].parameters():
         p.data.zero_()

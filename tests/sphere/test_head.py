@@ -97,3 +97,27 @@ def test_profiles():
     assert SphereConfig.for_profile("paper").grid == 20
     with pytest.raises(SphposeError, match="huge"):
         SphereConfig.for_profile("huge")
+
+
+def test_readout_grid_reads_the_same_function_finer_at_inference_only():
+    from sphpose_cli.geometry.torch_rotations import geodesic_angle
+    from sphpose_cli.model.sphere.fourier import so3_dim
+    from sphpose_cli.model.sphere.so3grid import R_to_sphere_coeffs, index_to_R
+
+    head = build_rotation_head(SphereConfig(**MINI, readout_grid=60), in_channels=2)
+    # f(g) = tr(g_sphereᵀ g): degree 1 only, peaked at an off-grid R0 (camera frame)
+    R0 = o3.angles_to_matrix(torch.tensor(0.37), torch.tensor(1.23), torch.tensor(2.71)).double()[None]
+    F = torch.zeros(1, so3_dim(3))
+    F[:, :10] = R_to_sphere_coeffs(R0).float()
+    R0 = R0[0]
+    R_c = index_to_R(head._stream_argmax(F), 20)[0]
+    R_f = index_to_R(head._stream_argmax(F, head.readout(), 60), 60)[0]
+    err_c, err_f = float(geodesic_angle(R_c, R0)), float(geodesic_angle(R_f, R0))
+    assert err_f < err_c and err_f < math.radians(6)      # G60: 6° in alpha/gamma, 3° in beta
+    feat = torch.randn(2, 2, 8, 8)
+    head.eval()
+    out = head(feat)
+    fine = index_to_R(head._stream_argmax(out["coeffs"], head.readout(), 60), 60).to(out["R"])
+    assert torch.equal(out["R"], fine) and out["logits"].shape == (2, 20 ** 3)   # the loss' grid stays
+    head.train()
+    assert torch.equal(head(feat)["R"], index_to_R(head(feat)["index"], 20).to(out["R"]))

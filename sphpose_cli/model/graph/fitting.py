@@ -148,9 +148,29 @@ def open3d_available() -> bool:
     return True
 
 
+def icp_radii(max_corr_m: float, max_iter: int, start_corr_m: float = 0.0) -> np.ndarray:
+    """The correspondence radius of each ICP iteration, metres.
+
+    Args:
+        max_corr_m: the final radius; max_iter: iterations;
+        start_corr_m: the first iteration's radius; ``<= max_corr_m`` (e.g. 0) is a fixed radius.
+    Returns:
+        (max_iter,) float64: coarse to fine, ``start · (max/start)^(k / h)`` for the first
+        ``h = max_iter // 2`` iterations (geometric), then ``max_corr_m``: a pose a few
+        centimetres off finds its correspondences first, and the fine radius then keeps clutter
+        and a neighbour's points out of the final fit.
+    """
+    n = max(int(max_iter), 0)
+    if start_corr_m <= max_corr_m or n < 2:
+        return np.full(n, float(max_corr_m))
+    h = max(n // 2, 1)
+    k = np.minimum(np.arange(n), h) / h
+    return float(start_corr_m) * (float(max_corr_m) / float(start_corr_m)) ** k
+
+
 def icp(src_pts: np.ndarray, dst_pts: np.ndarray, R0: np.ndarray, t0: np.ndarray,
         max_corr_m: float = 0.02, max_iter: int = 50, tol: float = 1e-8,
-        backend: str = "auto") -> tuple[np.ndarray, np.ndarray]:
+        backend: str = "auto", start_corr_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Point-to-point ICP refining ``dst ≈ R @ src + t`` from (R0, t0).
 
     Args:
@@ -161,28 +181,38 @@ def icp(src_pts: np.ndarray, dst_pts: np.ndarray, R0: np.ndarray, t0: np.ndarray
         max_iter: iterations; tol: stop once the update's |ΔR|_F + |Δt| < tol (numpy path) or
             the relative fitness/RMSE change < tol (Open3D path).
         backend: ``"numpy"``, ``"open3d"``, or ``"auto"`` (Open3D if importable).
+        start_corr_m: with ``start_corr_m > max_corr_m`` the radius shrinks from it to
+            ``max_corr_m`` (:func:`icp_radii`; the Open3D path in three stages); the early stop
+            waits for the final radius.
     Returns:
         R_m2c (3, 3), t_m2c (3,) metres.
     """
     if backend == "auto":
         backend = "open3d" if open3d_available() else "numpy"
+    radii = icp_radii(max_corr_m, max_iter, start_corr_m)
     if backend == "open3d":
-        return _icp_open3d(src_pts, dst_pts, R0, t0, max_corr_m, max_iter, tol)
+        R, t = np.asarray(R0, np.float64), np.asarray(t0, np.float64)
+        for chunk in np.array_split(radii, 3 if radii[0] > radii[-1] else 1):
+            if len(chunk):
+                R, t = _icp_open3d(src_pts, dst_pts, R, t, float(chunk.min()), len(chunk), tol)
+        return R, t
     if backend != "numpy":
         raise SphposeError(f"unknown ICP backend {backend!r}")
     src = np.asarray(src_pts, np.float64)
     dst = np.asarray(dst_pts, np.float64)
     tree = cKDTree(dst)
     R, t = np.asarray(R0, np.float64).copy(), np.asarray(t0, np.float64).copy()
-    for _ in range(max_iter):
+    for r in radii:
         x = src @ R.T + t
-        d, j = tree.query(x, k=1, distance_upper_bound=max_corr_m)
+        d, j = tree.query(x, k=1, distance_upper_bound=r)
         ok = np.isfinite(d)
         if ok.sum() < 3:
+            if r > max_corr_m:
+                continue
             break
         dR, dt = kabsch(x[ok], dst[j[ok]])
         R, t = dR @ R, dR @ t + dt
-        if np.linalg.norm(dR - np.eye(3)) + np.linalg.norm(dt) < tol:
+        if r <= max_corr_m and np.linalg.norm(dR - np.eye(3)) + np.linalg.norm(dt) < tol:
             break
     return R, t
 

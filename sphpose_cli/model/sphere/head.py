@@ -71,6 +71,7 @@ class SphericalHead(nn.Module):
         self.stack = SphereStack(cfg.proj_channels, cfg.s2_channels, cfg.so3_channels, cfg.lmax,
                                  cfg.act_grid_size, cfg.act, cfg.norm)
         self.out_grid = SO3Fourier(cfg.lmax, self.G, self.G, self.G)
+        self._readout_cache: tuple | None = None
         self.out_channels = self.stack.hidden_channels
 
     def forward_coeffs(self, f: torch.Tensor) -> dict:
@@ -86,24 +87,40 @@ class SphericalHead(nn.Module):
         else:
             out["index"] = self._stream_argmax(F.detach())
         out["R"] = index_to_R(out["index"], self.G).to(F)
+        readout = None if self.training else self.readout(F.device)
+        if readout is not None:                                # the same function, read finer
+            Gr = self.cfg.readout_grid
+            out["R"] = index_to_R(self._stream_argmax(F.detach(), readout, Gr), Gr).to(F)
         return out
+
+    def readout(self, device=None) -> SO3Fourier | None:
+        """The inference readout grid (``sphere.readout_grid``; None = the output grid); built on
+        first use, not a submodule (no state), so an inference override of ``self.cfg`` takes."""
+        Gr = self.cfg.readout_grid
+        if not Gr or Gr == self.G:
+            return None
+        if self._readout_cache is None or self._readout_cache[0] != Gr:
+            self._readout_cache = (Gr, SO3Fourier(self.cfg.lmax, Gr, Gr, Gr))
+        return self._readout_cache[1].to(device) if device is not None else self._readout_cache[1]
 
     def forward(self, feat: torch.Tensor) -> dict:
         """feat: (B, C_in, H, W) float32 crop features of one object each."""
         return self.forward_coeffs(self.proj(feat))
 
-    def _chunks(self, B: int) -> list[slice]:
-        per_row = max(1, B * self.G * self.G)
-        step = max(1, min(self.G, self.cfg.max_dense_logits // (4 * per_row)))
-        return [slice(j, min(self.G, j + step)) for j in range(0, self.G, step)]
+    def _chunks(self, B: int, G: int | None = None) -> list[slice]:
+        G = G or self.G
+        per_row = max(1, B * G * G)
+        step = max(1, min(G, self.cfg.max_dense_logits // (4 * per_row)))
+        return [slice(j, min(G, j + step)) for j in range(0, G, step)]
 
-    def _stream_argmax(self, F: torch.Tensor) -> torch.Tensor:
+    def _stream_argmax(self, F: torch.Tensor, grid: SO3Fourier | None = None, G: int | None = None) -> torch.Tensor:
+        """(B,) flat argmax index on ``grid`` (default the output grid, G per Euler angle)."""
         best_v = torch.full((F.shape[0],), -torch.inf, device=F.device)
         best_i = torch.zeros(F.shape[0], dtype=torch.long, device=F.device)
-        G = self.G
+        grid, G = (grid, G) if grid is not None else (self.out_grid, self.G)
         with torch.no_grad():
-            for sl in self._chunks(F.shape[0]):
-                v = self.out_grid.to_grid(F, sl)  # (B, G, nb, G)
+            for sl in self._chunks(F.shape[0], G):
+                v = grid.to_grid(F, sl)  # (B, G, nb, G)
                 nb = v.shape[-2]
                 m, i = v.reshape(F.shape[0], -1).max(dim=1)
                 idx = ((i // (nb * G)) * G + i // G % nb + sl.start) * G + i % G

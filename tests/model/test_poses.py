@@ -1,0 +1,69 @@
+"""The pipeline pose's translation re-centred on the depth (``model.t_align``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from sphpose_cli.model.poses import centroid_translation, weighted_median
+
+K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
+R_GT, T_GT = Rotation.from_rotvec([0.5, -0.4, 0.2]).as_matrix(), np.array([0.03, -0.02, 0.7])
+
+
+def _box():
+    """A 10 × 6 × 3 cm box: the mesh, and 3,000 area-uniform surface points with their normals."""
+    mesh = trimesh.creation.box(extents=(0.1, 0.06, 0.03))
+    pts, fi = trimesh.sample.sample_surface(mesh, 3000, seed=0)
+    return mesh, np.asarray(pts), np.asarray(mesh.face_normals[fi])
+
+
+def _depth_view(mesh, R, t, occlude_left=False):
+    """The box's depth image cast pixel by pixel (240 × 320): the masked points (camera frame,
+    metres) and the mask; ``occlude_left`` hides the left half of it, as an occluder would."""
+    posed = mesh.copy()
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, t
+    posed.apply_transform(T)
+    v, u = np.mgrid[0:240, 0:320]
+    rays = np.stack([(u.ravel() - K[0, 2]) / K[0, 0], (v.ravel() - K[1, 2]) / K[1, 1], np.ones(u.size)], 1)
+    loc, ray_idx, _ = posed.ray.intersects_location(np.zeros_like(rays), rays, multiple_hits=False)
+    mask = np.zeros(240 * 320, bool)
+    mask[ray_idx] = True
+    obs = loc
+    if occlude_left:
+        cut = np.median(u.ravel()[ray_idx])
+        keep = u.ravel()[ray_idx] > cut
+        mask[ray_idx[~keep]] = False
+        obs = loc[keep]
+    return obs, mask.reshape(240, 320)
+
+
+def test_weighted_median_by_hand():
+    x = np.array([[1.0, 5.0], [2.0, 4.0], [3.0, 3.0]])
+    assert np.array_equal(weighted_median(x, np.ones(3)), [2.0, 4.0])
+    assert np.array_equal(weighted_median(x, np.array([1.0, 1.0, 5.0])), [3.0, 3.0])
+
+
+@pytest.mark.parametrize("occlude", [False, True])
+def test_depth_alignment_removes_the_bias_along_the_ray(occlude):
+    mesh, model, normals = _box()
+    obs, mask = _depth_view(mesh, R_GT, T_GT, occlude)
+    ray = T_GT / np.linalg.norm(T_GT)
+    t0 = T_GT - 0.035 * ray + [0.004, -0.004, 0.0]    # 3.5 cm too near, as a depth median puts a box
+    t_ray = centroid_translation(obs, mask, K, model, normals, R_GT, t0, 0.12, along_ray=True)
+    assert abs((t_ray - T_GT) @ ray) < 0.003
+    ray0 = t0 / np.linalg.norm(t0)                    # the ray through the start pose's centre
+    assert np.allclose(np.cross(t_ray - t0, ray0), 0, atol=1e-12)       # moved along it only
+    if not occlude:       # unoccluded, the full shift finds the pose (medians of 3,000 samples: ~2 px)
+        t_all = centroid_translation(obs, mask, K, model, normals, R_GT, t0, 0.12)
+        assert np.linalg.norm(t_all - T_GT) < 0.007 < 0.2 * np.linalg.norm(t0 - T_GT)
+
+
+def test_alignment_keeps_t_when_the_pose_shows_nothing_in_the_mask():
+    mesh, model, normals = _box()
+    obs, mask = _depth_view(mesh, np.eye(3), np.array([0.0, 0.0, 0.7]))
+    t_far = np.array([0.5, 0.0, 0.7])                  # projects off the mask
+    assert np.array_equal(centroid_translation(obs, mask, K, model, normals, np.eye(3), t_far, 0.12), t_far)
