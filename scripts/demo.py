@@ -33,7 +33,9 @@ RES = ROOT / "results" / _SUFFIX
 PREDS = RES / "predictions.csv"
 ICP = RES / "icp"  # the same run inferred with `--set model.icp=true` (ICP against the depth)
 VERIFIED = RES / "verified"  # the same run, K rotation hypotheses verified against the depth
-HYPOTHESES = 5
+# 10 at mini (session 11: +0.8 to +1.1 ALL ADD-S over 5 on three seeds, ~40 s more); 5 at small (its
+# verified pass took 18 min at 5)
+HYPOTHESES = 10 if PROFILE == "mini" else 5
 SPHPOSE = [sys.executable, "-m", "sphpose_cli"]
 
 
