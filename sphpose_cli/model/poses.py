@@ -1,6 +1,8 @@
 """Step 5 of the object stage (inference): from the heads of N objects to ``R_m2c, t_m2c``.
 
-Per object: keypoint voting (MeanShift) → Kabsch with depth, EPnP + RANSAC without → [ICP], or
+Per object: keypoint voting (MeanShift) → Kabsch with depth, EPnP + RANSAC without → [the
+translation re-centred on the depth, ``model.t_align``] → [ICP, on the visible surface with
+``graph.icp_visible``], or
 the direct pose of the parameter / baseline heads, and the ``model.refine=false`` variant; then,
 with ``model.hypotheses > 1`` and depth, the verification of rotation hypotheses
 (``model/hypotheses.py``). The stage's outputs ``out`` are :meth:`PoseNet._objects`'s (leading N);
