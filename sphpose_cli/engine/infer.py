@@ -101,8 +101,6 @@ def load_run(run_dir: str | Path, device: str = "cpu", factory: Factory | None =
     if infer_cfg is not None:
         infer_cfg.data.image_size = cfg.data.image_size
         model.cfg = cfg = infer_cfg
-        if hasattr(model, "rot_head") and hasattr(model.rot_head, "cfg"):
-            model.rot_head.cfg = cfg.sphere          # sphere.readout_grid is an inference key
     return LoadedRun(model, cfg, meta, path, dev, info)
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from sphpose_cli.errors import SphposeError
-from sphpose_cli.geometry.camera import transform_points
+from sphpose_cli.geometry.camera import facing_camera, transform_points
 
 META_VERSION = 1
 
@@ -238,7 +238,7 @@ def visible_surface_points(pts_m: np.ndarray, normals: np.ndarray | None, R_m2c:
                            t_m2c: np.ndarray, K: np.ndarray, n: int, rng: np.random.Generator,
                            diameter_m: float) -> np.ndarray:
     """Surface points seen by the camera: front-facing and unoccluded by the object itself
-    (:func:`visible_surface_mask`). Fixed count ``n`` (drawn with replacement if fewer are visible).
+    (:func:`visible_surface`). Fixed count ``n`` (drawn with replacement if fewer are visible).
 
     Args:
         pts_m: (N, 3) model points, metres, model frame; normals: (N, 3) or None.
@@ -247,27 +247,28 @@ def visible_surface_points(pts_m: np.ndarray, normals: np.ndarray | None, R_m2c:
     Returns:
         (n, 3) float64 metres, camera frame.
     """
-    x = transform_points(np.asarray(pts_m, np.float64), np.asarray(R_m2c, np.float64), t_m2c)
-    vis = x[visible_surface_mask(pts_m, normals, R_m2c, t_m2c, K, diameter_m)]
+    x, seen = visible_surface(pts_m, normals, R_m2c, t_m2c, K, diameter_m)
+    vis = x[seen]
     idx = rng.choice(len(vis), size=n, replace=len(vis) < n)
     return vis[idx]
 
 
-def visible_surface_mask(pts_m: np.ndarray, normals: np.ndarray | None, R_m2c: np.ndarray,
-                         t_m2c: np.ndarray, K: np.ndarray, diameter_m: float) -> np.ndarray:
-    """(N,) bool: the model points the camera sees under the pose (arguments as
-    :func:`visible_surface_points`).
+def visible_surface(pts_m: np.ndarray, normals: np.ndarray | None, R_m2c: np.ndarray,
+                    t_m2c: np.ndarray, K: np.ndarray, diameter_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The model points posed in the camera frame, (N, 3) float64 metres, and which of them the
+    camera sees, (N,) bool (arguments as :func:`visible_surface_points`).
 
-    Front-facing: ``(R n)·(−x_c) > 0`` (skipped without normals). Self-occlusion: a point z-buffer
-    in the image, cells chosen so that about 4 points fall in each; a point is visible when its
-    depth is within ``0.05 · diameter`` of the nearest point in its cell. Never empty: with fewer
+    Front-facing: :func:`~sphpose_cli.geometry.camera.facing_camera` (skipped without normals).
+    Self-occlusion: a point z-buffer in the image, cells chosen so that about 4 points fall in each;
+    a point is visible when its depth is within ``0.05 · diameter`` of the nearest point in its
+    cell. Never empty: with fewer
     than 4 front-facing points, those in front of the camera (else all) are candidates.
     """
     R = np.asarray(R_m2c, np.float64)
     x = transform_points(np.asarray(pts_m, np.float64), R, t_m2c)
     keep = np.ones(len(x), bool)
     if normals is not None:
-        keep &= np.einsum("ij,ij->i", np.asarray(normals, np.float64) @ R.T, -x) > 0
+        keep &= facing_camera(normals, pts_m, R, t_m2c)
     keep &= x[:, 2] > 1e-6
     if keep.sum() < 4:
         keep = x[:, 2] > 1e-6 if (x[:, 2] > 1e-6).any() else np.ones(len(x), bool)
@@ -281,9 +282,9 @@ def visible_surface_mask(pts_m: np.ndarray, normals: np.ndarray | None, R_m2c: n
     _, inv = np.unique(key, return_inverse=True)
     zmin = np.full(inv.max() + 1, np.inf)
     np.minimum.at(zmin, inv, cand[:, 2])
-    out = np.zeros(len(x), bool)
-    out[np.flatnonzero(keep)[cand[:, 2] <= zmin[inv] + 0.05 * diameter_m]] = True
-    return out
+    seen = np.zeros(len(x), bool)
+    seen[np.flatnonzero(keep)[cand[:, 2] <= zmin[inv] + 0.05 * diameter_m]] = True
+    return x, seen
 
 
 def dataset_image_size(ds) -> tuple[int, int]:

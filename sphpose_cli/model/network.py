@@ -95,21 +95,19 @@ class PoseNet(nn.Module):
         if self.use_graph_stage and m.global_feature > 0:
             self.context = GlobalContext(sum(taps) + 3 + c_frame, 2 * m.global_feature, m.global_feature)
             c_sph += m.global_feature
-        c_sph += c_frame
-        self.c_sph = c_sph
+        self.c_sph = c_sph = c_sph + c_frame
         self.decoder = self.point_head = None
         if self.use_graph_stage and m.regression == "graph":
             self.decoder = GraphDecoder(g, taps, c_sph, param_head=m.target == "parameter")
         elif self.use_graph_stage:
             self.point_head = PointHead(sum(taps) + c_sph + 3, g.hidden_dim, 3 + 3 * g.num_voted)
         ids = meta.obj_ids
-        M = m.loss_points
         self.register_buffer("kp_model", torch.tensor(np.stack([meta.keypoints[i] for i in ids]), dtype=torch.float32))
         if self.kp_model.shape[1] != g.num_voted:
             raise SphposeError(f"dataset keypoints have {self.kp_model.shape[1] - 1} FPS points, "
                                f"graph.num_keypoints is {g.num_keypoints}")
-        pts = [np.asarray(meta.model_points[i])[np.linspace(0, len(meta.model_points[i]) - 1, M).astype(int)]
-               for i in ids]
+        pts = [np.asarray(p)[np.linspace(0, len(p) - 1, m.loss_points).astype(int)]
+               for p in (meta.model_points[i] for i in ids)]
         self.register_buffer("loss_pts", torch.tensor(np.stack(pts), dtype=torch.float32))
         self.register_buffer("diam", torch.tensor([meta.diameters_m[i] for i in ids], dtype=torch.float32))
         if self.anchor_frame:   # the model surface the misfit is measured against (not saved)
@@ -323,6 +321,8 @@ class PoseNet(nn.Module):
         Returns:
             per image, a list of :class:`Detection` (order: objects' class index).
         """
+        if self.rot_head is not None:      # self.cfg may carry inference overrides (sphere.readout_grid)
+            self.rot_head.cfg = self.cfg.sphere
         was_training = self.training
         self.eval()
         try:

@@ -18,6 +18,7 @@ from sphpose_cli.errors import SphposeError
 from sphpose_cli.geometry.camera import depth_to_points, facing_camera, project
 from sphpose_cli.model.graph import fit_pose, fit_pose_rgb, icp, params_to_pose, points_in_mask, vote_keypoints
 from sphpose_cli.model.hypotheses import verified_pose
+from sphpose_cli.model.meta import visible_surface
 
 
 def _np(x: torch.Tensor) -> np.ndarray:
@@ -91,7 +92,7 @@ def centroid_translation(obs: np.ndarray, mask: np.ndarray, K: np.ndarray, model
     """``t_m2c`` re-centred on the depth under the rotation ``R`` (``model.t_align=centroid``).
 
     The per-axis median of the observed points is matched with that of the model surface the pose
-    shows *inside the mask* (:func:`~sphpose_cli.model.meta.visible_surface_mask`, projected
+    shows *inside the mask* (:func:`~sphpose_cli.model.meta.visible_surface`, projected
     and kept where the mask is; so an occluder hides as much of the model as of the object), and
     ``t`` is shifted by the difference; visibility changes with ``t``, so ``rounds`` times. The
     model's points sample its area uniformly, a depth image its projected area: each visible
@@ -108,14 +109,12 @@ def centroid_translation(obs: np.ndarray, mask: np.ndarray, K: np.ndarray, model
     Returns:
         (3,) float64 metres; ``t`` unchanged when fewer than 10 model points land in the mask.
     """
-    from sphpose_cli.model.meta import visible_surface_mask
-
     H, W = mask.shape
     R, t = np.asarray(R, np.float64), np.asarray(t, np.float64).copy()
     target = np.median(np.asarray(obs, np.float64), axis=0)
     for _ in range(rounds):
-        seen = visible_surface_mask(model_pts, normals, R, t, K, diam_m)
-        x = np.asarray(model_pts, np.float64)[seen] @ R.T + t
+        x, seen = visible_surface(model_pts, normals, R, t, K, diam_m)
+        x = x[seen]
         uv = np.rint(project(x, K)).astype(np.int64)
         ok = (uv[:, 0] >= 0) & (uv[:, 0] < W) & (uv[:, 1] >= 0) & (uv[:, 1] < H) & (x[:, 2] > 1e-6)
         ok[ok] = mask[uv[ok, 1], uv[ok, 0]]
@@ -159,7 +158,8 @@ def refined_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np
             R, t = fit_pose_rgb(kp_model, kp_cam, K, g.pnp_reproj_px, g.fit_inlier_m, g.pnp_max_depth_ratio)
     except SphposeError:                         # PnP found no consensus: keep the coarse R
         R, t = _np(out["R_coarse"][i]).astype(np.float64), kp_cam[-1]
-    obs = depth_to_points(depth_m, K, mask)[0] if depth_m is not None else np.zeros((0, 3))
+    need = depth_m is not None and (m.t_align != "none" or (icp_ok and m.icp))
+    obs = depth_to_points(depth_m, K, mask)[0] if need else np.zeros((0, 3))
     if m.t_align != "none" and len(obs) >= 10:
         t = centroid_translation(obs, mask, K, model_pts, model_nrm, R, t, diam_m,
                                  along_ray=m.t_align == "ray", centre_m=kp_model[-1])

@@ -154,6 +154,32 @@ def test_object_stage_of_n_objects_equals_each_object_alone(tiny, extra, monkeyp
                 torch.testing.assert_close(v[i], single["heads"][k][0], rtol=0, atol=1e-5, msg=k)
 
 
+def test_an_inference_readout_grid_reaches_the_rotation_head(tiny):
+    """``sphpose infer --set sphere.readout_grid=60`` replaces the network's config after it is
+    built; the rotation head reads the new one at the next prediction: the coarse rotations then
+    lie on the G60 grid (``R_ray``ᵀ ``R_coarse`` is a G60 cell, in general no G20 one)."""
+    from sphpose_cli.config import with_inference_overrides
+    from sphpose_cli.model.sphere.so3grid import R_to_index, index_to_R
+
+    torch.manual_seed(0)
+    net = build_model(tiny.config(), tiny.meta())
+    net.cfg.model.oracle_masks = True
+    batch = tiny.batch()
+    net.cfg = with_inference_overrides(net.cfg, ["sphere.readout_grid=60"])
+    net.predict(batch["rgb"], batch["depth"], batch["K"], batch["instances"])
+    assert net.rot_head.cfg.readout_grid == 60
+    objs = [dict(b=b, cls=int(i["cls"]), mask=as_bool_mask(i["mask"])) for b, lst in enumerate(batch["instances"])
+            for i in lst]
+    net.eval()
+    with torch.no_grad():
+        out = net._objects(net.segment(batch["rgb"], batch["depth"]), objs, batch["K"],
+                           batch["depth"][:, 0].numpy(), np.random.default_rng(0), rgb=batch["rgb"])
+    R_head = (out["R_ray"].transpose(1, 2) @ out["R_coarse"]).double()
+    on60 = index_to_R(R_to_index(R_head, 60), 60)
+    on20 = index_to_R(R_to_index(R_head, 20), 20)
+    assert torch.allclose(on60, R_head, atol=1e-4) and not torch.allclose(on20, R_head, atol=1e-4)
+
+
 def test_refine_off_at_inference_keeps_the_refined_centre(tiny):
     """A refined network inferred with ``model.refine=false`` (``sphpose infer --set``): the
     rotation is the coarse one, the model's centre keypoint stays where the refined pose put it."""

@@ -206,9 +206,7 @@ def icp(src_pts: np.ndarray, dst_pts: np.ndarray, R0: np.ndarray, t0: np.ndarray
         x = src @ R.T + t
         d, j = tree.query(x, k=1, distance_upper_bound=r)
         ok = np.isfinite(d)
-        if ok.sum() < 3:
-            if r > max_corr_m:
-                continue
+        if ok.sum() < 3:         # a smaller radius finds fewer still
             break
         dR, dt = kabsch(x[ok], dst[j[ok]])
         R, t = dR @ R, dR @ t + dt
