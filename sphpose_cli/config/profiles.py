@@ -67,8 +67,9 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
     # small: the recipe sized for 2 CPU cores on datasets/synthetic-small (issue #13; ~1.2 s an
     # object step with 8 segmentation frames, ~1.45 s an epoch step with the segmentation on 8 of
     # its 16 frames): 2,000 object steps, then 13 epochs of 186 steps, lr 4e-3 as mini; validated
-    # at 5, 15, 30, 60 and 90 training minutes and at the end. Measured: 101 training minutes,
-    # 1 h 42 min wall (README, "The small profile"; results/small/).
+    # at 5, 15, 30, 60 and 90 training minutes and at the end; the object CNN names each mask's
+    # object as at mini (model.crop_classify; session 12). Measured: README, "The small profile";
+    # results/small/.
     "small": _with_recipe({
         # heads at 1/2 resolution (SegConfig.head_stride)
         "seg": dict(_CPU_SEG, dropout=0.1, head_stride=2),
@@ -78,7 +79,7 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         # 14×14 grid (196 → 729 → 2,809 vertices), width 64
         "graph": dict(grid_size=14, num_samples=400, hidden_dim=64, vote_cap=500, vote_seeds=64),
         "model": dict(crop_size=24, chamfer_points=500, loss_points=300, sampler="stratified",
-                      global_feature=32, mask_depth_band=1.0),
+                      global_feature=32, mask_depth_band=1.0, crop_classify=True),
         "train": dict(epochs=13, lr=4e-3, object_steps=2000, object_seg_frames=8, seg_frames=8, val_every=0,
                       val_minutes=(5.0, 15.0, 30.0, 60.0, 90.0)),
         "mnist": dict(lmax=6, sphere_epochs=20, flat_epochs=10, sphere_lr=1e-2, sphere_norm=True,

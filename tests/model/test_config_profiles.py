@@ -29,7 +29,8 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: (session 9): mini 4613c87cf293, small bce98c460843, paper 8cdf83455f67.
 #: Before colour and twins in the verification (session 10): mini 5d401b6badc5, small 773474e21b30,
 #: paper 01ac4da2cd22; before model.base_centre: mini 9e84e873bda5, small 885673c1f48d, paper 7243711d010a.
-HASHES = {"mini": "d28e03def67e", "small": "21c51ed63005", "paper": "ba775b7a59c6"}
+#: Before the small profile's class head (session 12): small 21c51ed63005.
+HASHES = {"mini": "d28e03def67e", "small": "d26e5f12e4ba", "paper": "ba775b7a59c6"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
@@ -55,7 +56,7 @@ _RECIPE = {"data.inplane_rot_deg": 180.0, "sphere.norm": True, "model.crop_input
            "graph.icp_visible": True, "graph.icp_start_corr_m": 0.05, "model.t_align": "ray"}
 MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 1000, "train.object_seg_frames": 4,
                "train.epochs": 7, "train.val_every": 7}
-SMALL_RECIPE = {**_RECIPE, "train.object_steps": 2000, "train.object_seg_frames": 8, "train.epochs": 13,
+SMALL_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 2000, "train.object_seg_frames": 8, "train.epochs": 13,
                 "train.lr": 0.004, "train.seg_frames": 8, "train.val_every": 0,
                 "train.val_minutes": [5.0, 15.0, 30.0, 60.0, 90.0]}
 #: fields added since the golden, with their default in every profile (issue #13: hypotheses
