@@ -207,11 +207,11 @@ SUITE_NAMES: tuple[str, ...] = (*SUITES, "mnist")
 # --------------------------------------------------------------------------- budgets
 
 #: training epochs of an ablation run as a fraction of the profile's default epochs
-#: (``cfg.train.epochs``: mini 14, small 30), sized from measured step times so that the 12
-#: distinct trainings fit the issue's budgets on 2 cores (measurements in docs/ablations.md):
-#: mini 0.4 x 14 = 6 epochs (~280 steps of ~0.64 s, two 1-thread jobs, ~25 min in all); small
-#: one epoch, cut by :data:`ABLATION_MAX_STEPS`. ``--epochs`` overrides.
-EPOCH_SCALE: dict[str, float] = {"mini": 0.4, "small": 1 / 30, "paper": 1.0}
+#: (``cfg.train.epochs``: mini 7, small 13). mini: 1.0, the demo's own training (the 1,000-step
+#: object phase, then 7 epochs of 24 steps; issue #13, session 12: the only CPU recipe that learns
+#: rotations in minutes; ~17 min a training on one thread of ``--jobs 2``, 12 trainings in ~2 h);
+#: small: one epoch, cut by :data:`ABLATION_MAX_STEPS`. ``--epochs`` overrides.
+EPOCH_SCALE: dict[str, float] = {"mini": 1.0, "small": 1 / 30, "paper": 1.0}
 
 
 #: step budget of one ablation training per profile (``train.max_steps``; the LR schedule spans

@@ -57,7 +57,7 @@ def test_key_depends_on_config_seed_epochs_and_data(kit):
 def test_default_epochs_come_from_the_profile(kit):
     plan = P.build_plan(["matching"], "mini", Path("d"), 0, kit.FakeBackend(epochs=20), True,
                         fingerprint="fp")
-    assert plan.epochs == 8  # 20 x EPOCH_SCALE["mini"] = 0.4
+    assert plan.epochs == 20  # 20 x EPOCH_SCALE["mini"] = 1.0
     plan = P.build_plan(["matching"], "small", Path("d"), 0, kit.FakeBackend(epochs=30), True,
                         fingerprint="fp")
     assert plan.epochs == 1
