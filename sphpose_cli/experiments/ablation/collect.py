@@ -12,11 +12,11 @@ from pathlib import Path
 from typing import Callable
 
 from sphpose_cli.errors import SphposeError
-from sphpose_cli.experiments.ablation.metrics import compute_metric, load_errors
+from sphpose_cli.experiments.ablation.metrics import compute_metric, load_errors, paired_noise
 from sphpose_cli.experiments.ablation.plan import Plan
 from sphpose_cli.experiments.ablation.runner import RunResult, run_dir_of
 from sphpose_cli.experiments.ablation.suites import SUITES
-from sphpose_cli.experiments.ablation.tables import Footer, Row, write_mnist, write_suite
+from sphpose_cli.experiments.ablation.tables import Footer, Paired, Row, write_mnist, write_suite
 
 
 def collect_rows(plan: Plan, suite_name: str, results: dict[str, object], runs_root: Path,
@@ -40,7 +40,7 @@ def collect_rows(plan: Plan, suite_name: str, results: dict[str, object], runs_r
             row.error = str(res)
         if not row.error:
             try:
-                err = load_errors(edir / "ycb" / "errors.csv")
+                err = row.err = load_errors(edir / "ycb" / "errors.csv")
                 for m in suite.metrics:
                     val, n = compute_metric(m, err, symmetric, diameters)
                     row.values[m.column] = val
@@ -50,6 +50,20 @@ def collect_rows(plan: Plan, suite_name: str, results: dict[str, object], runs_r
         per_object[v] = [edir / t / f"table_{t}.csv" for t in suite.eval_tables]
         rows.append(row)
     return rows, per_object
+
+
+def paired_table(suite_name: str, rows: list[Row], symmetric: set[int], diameters: dict[int, float]) -> Paired:
+    """The paired bootstrap noise (:func:`metrics.paired_noise`) of every metric and pair of the
+    suite's rows that scored the same instances, under both orders of the pair."""
+    out: Paired = {}
+    done = [r for r in rows if r.err is not None and not r.error]
+    for m in SUITES[suite_name].metrics:
+        for i, a in enumerate(done):
+            for b in done[i + 1:]:
+                se = paired_noise(m, a.err, b.err, symmetric, diameters)
+                if se is not None:
+                    out[(m.column, a.variant, b.variant)] = out[(m.column, b.variant, a.variant)] = se
+    return out
 
 
 def write_tables(out: Path, plan: Plan, pose: list[str], results: dict[str, object], footer: Footer,
@@ -73,7 +87,8 @@ def write_tables(out: Path, plan: Plan, pose: list[str], results: dict[str, obje
             log(f"ablations: every row of {s} failed; {Path(out) / s}.csv left as it was")
             continue
         tables[s] = rows
-        written += write_suite(Path(out), SUITES[s], rows, footer, per_object)
+        written += write_suite(Path(out), SUITES[s], rows, footer, per_object,
+                               paired_table(s, rows, symmetric, diameters))
     if isinstance(mnist, Exception):
         failures.append(f"mnist: {mnist}")
     elif mnist is not None:

@@ -29,7 +29,8 @@ MNIST_CLAIMS = (("spherical", 0.10, "within"), ("flat", 0.50, "beyond"))
 @dataclass
 class Row:
     """One variant of a suite: our values {column: percent or None}, instances pooled per column,
-    the run it came from, the commands that made it, and an error when the run failed."""
+    the run it came from, the commands that made it, an error when the run failed, and its
+    per-instance errors (``metrics.Errors``, for the paired noise estimate; not written)."""
 
     variant: str
     values: dict[str, float | None]
@@ -37,6 +38,12 @@ class Row:
     run_key: str = ""
     commands: list[str] = field(default_factory=list)
     error: str = ""
+    err: object = field(default=None, repr=False)
+
+
+#: {(metric column, variant, variant): standard error (points) of the paired difference}, either
+#: order of the two variants (``collect.paired_table``).
+Paired = dict[tuple[str, str, str], float]
 
 
 @dataclass
@@ -76,11 +83,22 @@ def _noise(a: float, na: int, b: float, nb: int) -> float:
     return math.sqrt(max(var, 0.0))
 
 
-def trend_notes(suite: Suite, rows: list[Row]) -> tuple[list[str], int]:
+def _gap_tag(gap: float, se: float, pse: float | None) -> str:
+    """Whether a gap of ``gap`` points clears twice the rough (``se``) or the paired (``pse``) SE."""
+    if gap >= 2 * se:
+        return "beyond noise"
+    if pse is not None and gap >= 2 * pse:
+        return "beyond the paired noise only"
+    return "within noise"
+
+
+def trend_notes(suite: Suite, rows: list[Row], paired: Paired | None = None) -> tuple[list[str], int]:
     """Compare our ordering of variants with the paper's, per metric with paper values.
 
     For every pair whose paper values differ by ≥ :data:`MIN_PAPER_GAP` points, our pair either
-    agrees or **contradicts** it. Returns (Markdown bullet lines, number of contradictions).
+    agrees or **contradicts** it, and its gap is tagged against the rough noise (two independent
+    binomial percentages) and, where ``paired`` has the pair, the paired bootstrap's noise.
+    Returns (Markdown bullet lines, number of contradictions).
     """
     by = {r.variant: r for r in rows}
     notes, bad = [], 0
@@ -101,14 +119,15 @@ def trend_notes(suite: Suite, rows: list[Row]) -> tuple[list[str], int]:
                     notes.append(f"- {head}; ours: missing (a run failed or had no instances)")
                     continue
                 se = _noise(oa, ra.n.get(m.column, 0), ob, rb.n.get(m.column, 0))
-                noise = f"rough noise ±{2 * se:.1f}"
+                pse = (paired or {}).get((m.column, hi, lo))
+                noise = f"rough noise ±{2 * se:.1f}" + (f", paired ±{2 * pse:.1f}" if pse is not None else "")
+                tag = _gap_tag(abs(oa - ob), se, pse)
                 if oa > ob:
-                    notes.append(f"- agrees — {head}; ours {oa:.1f} > {ob:.1f} ({noise})")
+                    notes.append(f"- agrees — {head}; ours {oa:.1f} > {ob:.1f} ({noise} — {tag})")
                 else:
                     bad += 1
-                    tag = " — within noise" if abs(oa - ob) < 2 * se else ""
                     notes.append(f"- **contradicts the paper** — {head}; ours {oa:.1f} ≤ {ob:.1f}"
-                                 f" ({noise}{tag})")
+                                 f" ({noise} — {tag})")
     return notes, bad
 
 
@@ -130,9 +149,16 @@ def _footer_md(footer: Footer, rows: list[Row]) -> list[str]:
     return out
 
 
-def suite_markdown(suite: Suite, rows: list[Row], footer: Footer) -> str:
-    """The Markdown page of one suite table."""
-    notes, bad = trend_notes(suite, rows)
+#: how the Markdown explains its two noise estimates
+NOISE_NOTE = ("Rough noise: twice the standard error of two independent percentages over the "
+              "instances; paired: twice the standard deviation of the difference over 1,000 bootstrap "
+              "draws of the test frames, both variants scored on the same draw. Neither counts the "
+              "spread over training seeds.")
+
+
+def suite_markdown(suite: Suite, rows: list[Row], footer: Footer, paired: Paired | None = None) -> str:
+    """The Markdown page of one suite table (``paired``: :data:`Paired` noise, if known)."""
+    notes, bad = trend_notes(suite, rows, paired)
     lines = [f"# Ablation `{suite.name}`: {suite.title}", "",
              f"Paper: {suite.paper_table} — {suite.paper_dataset}. Ours: profile "
              f"`{footer.profile}` on `{footer.data}`, seed {footer.seed}. Percent.", ""]
@@ -164,12 +190,14 @@ def suite_markdown(suite: Suite, rows: list[Row], footer: Footer) -> str:
         lines.append("")
     lines += notes or ["- no paper ordering to compare (gaps below "
                        f"{MIN_PAPER_GAP:.0f} point or no values)"]
+    if notes:
+        lines += ["", NOISE_NOTE]
     lines += _footer_md(footer, rows)
     return "\n".join(lines) + "\n"
 
 
 def write_suite(out_dir: Path, suite: Suite, rows: list[Row], footer: Footer,
-                per_object: dict[str, list[Path]] | None = None) -> list[Path]:
+                per_object: dict[str, list[Path]] | None = None, paired: Paired | None = None) -> list[Path]:
     """Write ``<suite>.csv``, ``<suite>.md`` and per-object tables ``<suite>/<variant>[_T].csv``.
 
     per_object: {variant: [evaluator table files]} copied beside (first as ``<variant>.csv``,
@@ -178,7 +206,7 @@ def write_suite(out_dir: Path, suite: Suite, rows: list[Row], footer: Footer,
     out_dir = Path(out_dir)
     written = [out_dir / f"{suite.name}.csv", out_dir / f"{suite.name}.md"]
     write_text(written[0], suite_csv(suite, rows))
-    write_text(written[1], suite_markdown(suite, rows, footer))
+    write_text(written[1], suite_markdown(suite, rows, footer, paired))
     for variant, files in (per_object or {}).items():
         for i, src in enumerate(files):
             if not Path(src).is_file():

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sphpose_cli.errors import InputError
-from sphpose_cli.experiments.ablation.metrics import Errors, compute_metric, load_errors
+from sphpose_cli.experiments.ablation.metrics import Errors, compute_metric, load_errors, paired_noise
 from sphpose_cli.experiments.ablation.suites import Metric
 
 ERR = Errors(np.array([1, 2, 2, 3]), add_m=np.array([0.05, 0.09, 0.2, 0.02]),
@@ -69,3 +69,34 @@ def test_a_bad_errors_file_names_the_file(tmp_path):
     (tmp_path / "errors.csv").write_text("obj_id,found\n1,1\n")
     with pytest.raises(InputError, match="header must be"):
         load_errors(tmp_path / "errors.csv")
+
+
+def _acc(frames, passed):
+    """Errors whose ADD is 0 (passes 0.1 d) or 1 m (fails) per instance, in the given frames."""
+    n = len(passed)
+    return Errors(np.full(n, 1), add_m=np.where(np.array(passed), 0.0, 1.0), adds_m=np.zeros(n),
+                  frame=np.array([(1, f) for f in frames]))
+
+
+ACC = Metric("x", "acc01d", "add")
+
+
+def test_paired_noise_is_zero_for_the_same_errors_and_none_for_other_instances():
+    a = _acc([0, 1, 2], [True, False, True])
+    assert paired_noise(ACC, a, a, set(), {1: 0.1}) == 0.0
+    other = _acc([0, 2, 1], [True, False, True])         # the same frames in another order
+    assert paired_noise(ACC, a, other, set(), {1: 0.1}) is None
+    assert paired_noise(ACC, a, Errors(a.obj_id, a.add_m, a.adds_m), set(), {1: 0.1}) is None
+
+
+def test_paired_noise_resamples_whole_frames():
+    # two frames; a passes everywhere, b fails both instances of frame 0. A draw of 2 frames with
+    # replacement holds frame 0 twice, once or never (1/4, 1/2, 1/4): the difference is 100, 50 or
+    # 0 points, SD = sqrt(0.5 · 50²) = 35.36. Resampling the 4 instances one by one would give
+    # 100 · Binomial(4, 1/2) / 4, SD 25.
+    a = _acc([0, 0, 1, 1], [True] * 4)
+    b = _acc([0, 0, 1, 1], [False, False, True, True])
+    se = paired_noise(ACC, a, b, set(), {1: 0.1}, n_boot=8000)
+    assert se == pytest.approx(math.sqrt(0.5) * 50, rel=0.04)
+    assert paired_noise(ACC, a, b, set(), {1: 0.1}, n_boot=200, seed=3) == \
+        paired_noise(ACC, a, b, set(), {1: 0.1}, n_boot=200, seed=3)

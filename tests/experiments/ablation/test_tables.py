@@ -40,6 +40,18 @@ def test_trend_agrees_and_contradicts():
     assert bad == 1 and "within noise" in notes[0]
 
 
+def test_trend_tags_gaps_against_the_rough_and_the_paired_noise():
+    suite = SUITES["matching"]   # paper: bipartite 96.6 > closest 93.0
+    rows = _rows(suite, {"closest": 80.0, "bipartite": 83.0}, n=90)   # rough: 2·sqrt((83·17 + 80·20) / 90) = ±11.6
+    notes, _ = trend_notes(suite, rows)
+    assert notes[0].endswith("(rough noise ±11.6 — within noise)")
+    paired = {("auc_adds", "bipartite", "closest"): 1.0, ("auc_adds", "closest", "bipartite"): 1.0}
+    notes, _ = trend_notes(suite, rows, paired)
+    assert notes[0].endswith("(rough noise ±11.6, paired ±2.0 — beyond the paired noise only)")
+    assert "beyond noise)" in trend_notes(suite, _rows(suite, {"closest": 60.0, "bipartite": 83.0}))[0][0]
+    assert "Rough noise: twice" in suite_markdown(suite, rows, FOOT, paired)
+
+
 def test_trend_skips_small_paper_gaps_and_reports_missing():
     suite = SUITES["grid"]   # g20 94.68 vs g60 94.3: below 1 point, not an ordering claim
     vals = {"mlp": 70.0, "g10": 60.0, "g20": 80.0, "g60": 81.0, "g120": 79.0}
