@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip
 TORCH  ?= torch==2.13.0
-PROFILE ?= small
+PROFILE ?= mini
 DATA   ?=
 JOBS   ?= 1
 LAUNCHER ?=
