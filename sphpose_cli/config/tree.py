@@ -62,14 +62,13 @@ class ModelConfig(Section):
         ``model/hypotheses.py``): the spherical head's top-K distinct grid cells, each fitted by
         ICP to the masked depth and scored against it together with the pipeline's pose; 1 = the
         paper's pipeline (no verification). Needs depth and ``sphere.head=sphere``, else as 1.
-    hypothesis_nms_cells: two hypotheses are at least this many grid steps (``2π / sphere.grid``
-        radians each) apart, geodesically (> 0).
-    hypothesis_inlier_m: an observed depth point is explained by a pose when the transformed
-        model surface lies within this distance, metres (> 0).
+    hypothesis_nms_cells: hypotheses are > this many grid steps (2π / ``sphere.grid``) apart (> 0).
+    hypothesis_inlier_m: a depth point is explained within this distance of the posed model, metres.
     hypothesis_free_space: weight (≥ 0) of the free-space violation in a hypothesis' score: the
         fraction of its posed model points that would hide depth observed more than
         ``hypothesis_inlier_m`` behind them (``model/hypotheses.py``); 0 = fitness alone.
     hypothesis_visible: a candidate's depth fitness counts only its camera-facing model points.
+    hypothesis_flips: the n best candidates' half turns about the model axes are fitted too (0 = off).
     hypothesis_twins: also verify each candidate's geometric twins, the turns about the model's
         box axes that map its surface onto itself (a box's flips; ``model/colour.py``).
     hypothesis_colour: weight (≥ 0) of the colour term that picks among a candidate's twins: the
@@ -145,6 +144,7 @@ class ModelConfig(Section):
     hypothesis_colour_tol: float = 0.1
     hypothesis_twins: bool = False
     hypothesis_visible: bool = False
+    hypothesis_flips: int = 0
     crop_input: str = "features"
     zoom_size: int = 64
     zoom_widths: tuple[int, int, int] = (16, 48, 64)
@@ -169,7 +169,7 @@ class ModelConfig(Section):
             check.flag(k(name), getattr(self, name))
         check.at_least(k("crop_size"), self.crop_size, 4)
         check.at_least(k("hypotheses"), self.hypotheses, 1)
-        for name in ("global_feature", "min_mask_px", "max_train_instances", "max_graph_instances"):
+        for name in ("global_feature", "min_mask_px", "max_train_instances", "max_graph_instances", "hypothesis_flips"):
             check.at_least(k(name), getattr(self, name), 0)
         for name in ("chamfer_points", "loss_points"):
             check.positive(k(name), getattr(self, name), integer=True)

@@ -10,7 +10,9 @@ the pipeline's own pose, the one the depth explains best (:func:`depth_fitness`)
 would hide of the depth seen behind it (:func:`free_space_violation`, ``model.hypothesis_free_space``),
 plus how much of it matches in colour too (``model.hypothesis_colour``, ``model/colour.py``); with
 ``model.hypothesis_twins`` every candidate's geometric twins (the model's half turns that depth
-cannot tell apart) are candidates too, which only colour can then separate.
+cannot tell apart) are candidates too, which only colour can then separate; with
+``model.hypothesis_flips = n`` the n best-explained candidates' other half turns about the model's
+axes are fitted and verified too (:func:`flipped_candidates`).
 
 Without depth (``model.use_depth=false`` or no depth image), with the MLP rotation head or
 without the spherical head, K > 1 falls back to K = 1: the pipeline's pose, unchanged.
@@ -127,6 +129,39 @@ def free_space_violation(model_pts: np.ndarray, R: np.ndarray, t: np.ndarray, de
     return float(np.mean(d[valid] > p[inside][valid, 2] + tol_m))
 
 
+#: the half turns about the model frame's axes (x, y, z)
+HALF_TURNS = np.stack([np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0])])
+
+
+def flipped_candidates(cands: list, score, obs: np.ndarray, model_pts: np.ndarray, centre_m: np.ndarray,
+                       fit, n: int, twins: np.ndarray | None = None) -> list:
+    """The half-turned versions of the ``n`` best-explained candidates (``model.hypothesis_flips``).
+
+    A wrong mode of an elongated object is most often its true pose turned half about one of the
+    model's axes (the mini drill's verified errors above 140°, session 13: about x, y or z within
+    a few degrees): each of the ``n`` candidates that ``score`` ranks highest gives ``R · F`` for
+    the half turns ``F`` about the model's x, y, z axes (:data:`HALF_TURNS`) that are not its
+    geometric ``twins`` (S, 3, 3; those are verified by colour instead), placed on the same object
+    centre ``centre_m`` (3,) metres model frame and refined by ``fit``.
+
+    Args:
+        cands: the candidates ``(R_m2c (3, 3), t_m2c (3,))``; score: ``score(R, t) -> float``,
+            higher is better explained; obs: (N, 3) observed points, metres, camera frame;
+            model_pts: (M, 3) metres, model frame; fit: as in :func:`verified_pose`.
+    Returns:
+        the new candidates ``(R, t)``, at most 3 ``n``.
+    """
+    turns = [F for F in HALF_TURNS if twins is None or not any(np.allclose(F, S, atol=1e-6) for S in twins)]
+    sc = [score(R, t) for R, t in cands]
+    out = []
+    for j in sorted(range(len(cands)), key=lambda j: -sc[j])[:n]:
+        R, t = cands[j]
+        c = R @ centre_m + t
+        for F in turns:
+            out.append(fit(obs, model_pts, R @ F, c - R @ F @ centre_m))
+    return out
+
+
 def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: np.ndarray,
                   model_pts: np.ndarray, centre_m: np.ndarray, cfg, fit,
                   view: tuple[np.ndarray, np.ndarray] | None = None,
@@ -153,6 +188,9 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
         normals: (M, 3) the model points' outward normals: with ``model.hypothesis_visible`` a
             candidate's fitness counts only the model points facing the camera under it (a pose
             too near the camera no longer explains the seen surface with its far side).
+    With ``model.hypothesis_flips`` > 0, :func:`flipped_candidates` of the candidates above (ranked
+    by the score below) follow them, each fitted and each a group of its own.
+
     Returns:
         (R_m2c, t_m2c, index of the chosen candidate). The score is the :func:`depth_fitness`
         fitness at ``model.hypothesis_inlier_m`` minus ``model.hypothesis_free_space`` times the
@@ -171,6 +209,17 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
     for R in np.asarray(R_hyp, np.float64):
         cands.append(fit(obs, model_pts, R, centre_cam - R @ centre_m))
     m = cfg.model
+    tree = cKDTree(np.asarray(model_pts, np.float64))
+    w_free = float(m.hypothesis_free_space) if view is not None else 0.0
+
+    def geo_score(R, t, fit_key=None):
+        f = (fit_key or depth_fitness(tree, obs, R, t, m.hypothesis_inlier_m))[0]
+        return f - (w_free * free_space_violation(model_pts, R, t, view[0], view[1], m.hypothesis_inlier_m)
+                    if w_free > 0 else 0.0)
+
+    if m.hypothesis_flips > 0:
+        cands += flipped_candidates(cands, geo_score, obs, model_pts, centre_m, fit, int(m.hypothesis_flips),
+                                    twins)
     group = list(range(len(cands)))                 # twins join the group of the pose they turn
     if m.hypothesis_twins and twins is not None and len(twins):
         for g, (R0_, t0_) in enumerate(list(cands)):      # the same surface: no fit until chosen
@@ -178,16 +227,13 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
             for S in np.asarray(twins, np.float64):
                 cands.append((R0_ @ S, c - R0_ @ S @ centre_m))
                 group.append(g)
-    tree = cKDTree(np.asarray(model_pts, np.float64))
     def fitness(R, t):
         facing = facing_camera(normals, model_pts, R, t) if m.hypothesis_visible and normals is not None else None
         seen = tree if facing is None or facing.sum() < 10 else cKDTree(np.asarray(model_pts, np.float64)[facing])
         return depth_fitness(seen, obs, R, t, m.hypothesis_inlier_m)
 
     keys = [fitness(R, t) for R, t in cands]
-    w_free = float(m.hypothesis_free_space) if view is not None else 0.0
-    geo = [k[0] - (w_free * free_space_violation(model_pts, R, t, view[0], view[1], m.hypothesis_inlier_m)
-                   if w_free > 0 else 0.0) for k, (R, t) in zip(keys, cands)]
+    geo = [geo_score(R, t, k) for k, (R, t) in zip(keys, cands)]
     within = list(geo)                              # how a group's members are ranked among themselves
     w_col = float(m.hypothesis_colour) if colour is not None else 0.0
     if w_col > 0 and len(set(group)) < len(group):

@@ -29,8 +29,10 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: (session 9): mini 4613c87cf293, small bce98c460843, paper 8cdf83455f67.
 #: Before colour and twins in the verification (session 10): mini 5d401b6badc5, small 773474e21b30,
 #: paper 01ac4da2cd22; before model.base_centre: mini 9e84e873bda5, small 885673c1f48d, paper 7243711d010a.
-#: Before the small profile's class head (session 12): small 21c51ed63005.
-HASHES = {"mini": "d28e03def67e", "small": "d26e5f12e4ba", "paper": "ba775b7a59c6"}
+#: Before the small profile's class head (session 12): small 21c51ed63005. Before the verification's
+#: half-turned candidates (model.hypothesis_flips) and the mini profile's free-space weight (session 13):
+#: mini d28e03def67e, small d26e5f12e4ba, paper ba775b7a59c6.
+HASHES = {"mini": "505e8b049414", "small": "f04bd4dc4f02", "paper": "d5d1bc0c3fd8"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
@@ -39,8 +41,9 @@ HASHES = {"mini": "d28e03def67e", "small": "d26e5f12e4ba", "paper": "ba775b7a59c
 #: before the class head: mini 5bc4094ecf84, small 7b98ac694890, paper 8cdf83455f67;
 #: before colour and twins in the verification: mini 383aa4f00a82, small 3a5376227945, paper 01ac4da2cd22;
 #: before model.base_centre: mini 6168e2ea0714, small 21d237a85c50, paper 7243711d010a;
-#: before session 11's ICP, alignment and readout keys: mini bbdb51697ead, small b8c933049340, paper fcc812d7c56c)
-OLD_HASHES = {"mini": "89907e0d6f4e", "small": "07e2691a5b2f", "paper": "ba775b7a59c6"}
+#: before session 11's ICP, alignment and readout keys: mini bbdb51697ead, small b8c933049340, paper fcc812d7c56c;
+#: before model.hypothesis_flips: mini 89907e0d6f4e, small 07e2691a5b2f, paper ba775b7a59c6)
+OLD_HASHES = {"mini": "7c79cc32b961", "small": "0ad56cd6b2c3", "paper": "d5d1bc0c3fd8"}
 
 
 #: the CPU profiles' training recipe (issue #13): zoom-in crops of the image through an object CNN,
@@ -55,8 +58,11 @@ _RECIPE = {"data.inplane_rot_deg": 180.0, "sphere.norm": True, "model.crop_input
            # ICP against the camera-facing model points, coarse to fine (session 11)
            "graph.icp_visible": True, "graph.icp_start_corr_m": 0.05, "model.t_align": "ray"}
 MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 1000, "train.object_seg_frames": 4,
-               "train.epochs": 7, "train.val_every": 7}
-SMALL_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 2000, "train.object_seg_frames": 8, "train.epochs": 13,
+               "train.epochs": 7, "train.val_every": 7,
+               # the verification's half-turned candidates and free space (session 13; inference keys)
+               "model.hypothesis_flips": 3, "model.hypothesis_free_space": 1.0}
+SMALL_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 2000, "train.object_seg_frames": 8,
+                "train.epochs": 13,
                 "train.lr": 0.004, "train.seg_frames": 8, "train.val_every": 0,
                 "train.val_minutes": [5.0, 15.0, 30.0, 60.0, 90.0]}
 #: fields added since the golden, with their default in every profile (issue #13: hypotheses
@@ -87,7 +93,9 @@ NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.h
               # ICP and the verification read the visible surface; the depth-aligned translation, a
               # finer readout of the spherical head (session 11; inference keys, off by default)
               "graph.icp_visible": False, "graph.icp_start_corr_m": 0.0, "model.hypothesis_visible": False,
-              "model.t_align": "none", "sphere.readout_grid": 0}
+              "model.t_align": "none", "sphere.readout_grid": 0,
+              # the verification's half-turned candidates (session 13; inference key, off by default)
+              "model.hypothesis_flips": 0}
 #: deliberate changes of the CPU profiles since the golden (issue #13: the training recipe that
 #: learns poses in the demo's budget; docs/network.md, "What our own choices bought")
 PROFILE_CHANGES = {"mini": MINI_RECIPE, "small": SMALL_RECIPE, "paper": {}}

@@ -14,7 +14,8 @@ from scipy.spatial.transform import Rotation
 import sphpose_cli.model.network as network
 from sphpose_cli.config import load_config, with_inference_overrides
 from sphpose_cli.geometry.rotations import angle_between, is_rotation
-from sphpose_cli.model.hypotheses import depth_fitness, free_space_violation, nms_cells, nms_radius, verified_pose
+from sphpose_cli.model.hypotheses import (HALF_TURNS, depth_fitness, flipped_candidates, free_space_violation,
+                                          nms_cells, nms_radius, verified_pose)
 from sphpose_cli.model.network import build_model
 from sphpose_cli.model.poses import icp_to_depth, pipeline_pose
 from sphpose_cli.geometry.torch_rotations import geodesic_angle
@@ -42,9 +43,13 @@ def _scene(seed=0):
     return model, R_true, t_true, obs, flip
 
 
+#: the verification's candidates as given: no half-turned extras, no free-space term
+PLAIN = ["model.hypothesis_flips=0", "model.hypothesis_free_space=0"]
+
+
 def test_depth_picks_the_hypothesis_that_explains_it_over_a_flipped_pipeline_pose():
     model, R_true, t_true, obs, flip = _scene()
-    cfg = load_config("mini")
+    cfg = load_config("mini", overrides=PLAIN)
     centre = np.zeros(3)
     base = (flip, t_true - flip @ centre)                                   # pipeline: the 180° twin
     R_hyp = np.stack([flip, R_true])
@@ -137,7 +142,7 @@ def test_visible_fitness_rejects_a_pose_that_explains_the_seen_face_with_its_far
     seen[:, 2] = -half[2]
     obs = seen + t_true                                                     # the near face, camera frame
     near = (np.eye(3), t_true - [0.0, 0.0, 0.03])
-    cfg = with_inference_overrides(load_config("mini"), ["model.hypothesis_visible=true"])
+    cfg = with_inference_overrides(load_config("mini", overrides=PLAIN), ["model.hypothesis_visible=true"])
     args = (np.eye(3)[None], obs, model, np.zeros(3), cfg, lambda o, p, R0, t0: (R0, t_true))
     tree = cKDTree(model)
     f_near = depth_fitness(tree, obs, *near, cfg.model.hypothesis_inlier_m)[0]
@@ -151,10 +156,39 @@ def test_visible_fitness_rejects_a_pose_that_explains_the_seen_face_with_its_far
 
 def test_the_pipeline_pose_wins_ties_and_is_kept_unchanged():
     model, R_true, t_true, obs, flip = _scene()
-    cfg = load_config("mini")
+    cfg = load_config("mini", overrides=PLAIN)
     R, t, j = verified_pose((R_true, t_true), np.stack([R_true, flip]), obs, model, np.zeros(3), cfg,
                             lambda o, p, R0, t0: (R0, t0))
     assert j == 0 and np.array_equal(R, R_true) and np.array_equal(t, t_true)
+
+
+def test_a_half_turned_mode_is_recovered_by_its_flip():
+    """``model.hypothesis_flips``: every candidate is the true pose turned half about the model's
+    y axis (the handle's side swapped and the block upside down); only the flips of a candidate
+    reach the true pose (or its turn about x, which maps this handle onto itself), and they win."""
+    model, R_true, t_true, obs, _ = _scene()
+    cfg = load_config("mini", overrides=PLAIN)
+    wrong = R_true @ HALF_TURNS[1]
+    no_fit = lambda o, p, R0, t0: (R0, t0)                                   # noqa: E731
+    R, t, j = verified_pose((wrong, t_true), wrong[None], obs, model, np.zeros(3), cfg, no_fit)
+    assert angle_between(R, R_true) > math.radians(170)
+    cfg.model.hypothesis_flips = 1
+    R, t, j = verified_pose((wrong, t_true), wrong[None], obs, model, np.zeros(3), cfg, no_fit)
+    assert j in (3, 4) and np.allclose(t, t_true, atol=1e-12)            # the y flip, or the z flip = R_true · F_x
+    assert any(np.allclose(R, R_true @ S, atol=1e-12) for S in (np.eye(3), HALF_TURNS[0]))
+
+
+def test_flips_skip_geometric_twins_and_follow_the_score():
+    R0, R1 = np.eye(3), Rotation.from_rotvec((0.0, 0.3, 0.0)).as_matrix()
+    cands = [(R0, np.zeros(3)), (R1, np.array([0.0, 0.0, 0.5]))]
+    centre = np.array([0.01, 0.0, 0.0])
+    score = lambda R, t: float(t[2])                                          # the second is "better"
+    out = flipped_candidates(cands, score, np.zeros((0, 3)), np.zeros((0, 3)), centre, lambda o, p, R, t: (R, t), 1,
+                             twins=HALF_TURNS[:1])
+    assert len(out) == 2                                  # y and z turns of the second candidate only
+    for (R, t), F in zip(out, HALF_TURNS[1:]):
+        assert np.allclose(R, R1 @ F)
+        assert np.allclose(R @ centre + t, R1 @ centre + cands[1][1])      # the same object centre
 
 
 def test_depth_fitness_counts_points_within_the_threshold():
