@@ -138,8 +138,8 @@ def flipped_candidates(cands: list, score, obs: np.ndarray, model_pts: np.ndarra
     """The half-turned versions of the ``n`` best-explained candidates (``model.hypothesis_flips``).
 
     A wrong mode of an elongated object is most often its true pose turned half about one of the
-    model's axes (the mini drill's verified errors above 140°, session 13: about x, y or z within
-    a few degrees): each of the ``n`` candidates that ``score`` ranks highest gives ``R · F`` for
+    model's axes (session 13: the mini drill's verified errors above 140°, 9 of 13 about x, y or z
+    within ~20°): each of the ``n`` candidates that ``score`` ranks highest gives ``R · F`` for
     the half turns ``F`` about the model's x, y, z axes (:data:`HALF_TURNS`) that are not its
     geometric ``twins`` (S, 3, 3; those are verified by colour instead), placed on the same object
     centre ``centre_m`` (3,) metres model frame and refined by ``fit``.
