@@ -133,28 +133,27 @@ def free_space_violation(model_pts: np.ndarray, R: np.ndarray, t: np.ndarray, de
 HALF_TURNS = np.stack([np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0])])
 
 
-def flipped_candidates(cands: list, score, obs: np.ndarray, model_pts: np.ndarray, centre_m: np.ndarray,
-                       fit, n: int, twins: np.ndarray | None = None) -> list:
+def flipped_candidates(cands: list, scores: list[float], obs: np.ndarray, model_pts: np.ndarray,
+                       centre_m: np.ndarray, fit, n: int, twins: np.ndarray | None = None) -> list:
     """The half-turned versions of the ``n`` best-explained candidates (``model.hypothesis_flips``).
 
     A wrong mode of an elongated object is most often its true pose turned half about one of the
     model's axes (session 13: the mini drill's verified errors above 140°, 9 of 13 about x, y or z
-    within ~20°): each of the ``n`` candidates that ``score`` ranks highest gives ``R · F`` for
+    within ~20°): each of the ``n`` candidates with the highest ``scores`` gives ``R · F`` for
     the half turns ``F`` about the model's x, y, z axes (:data:`HALF_TURNS`) that are not its
     geometric ``twins`` (S, 3, 3; those are verified by colour instead), placed on the same object
     centre ``centre_m`` (3,) metres model frame and refined by ``fit``.
 
     Args:
-        cands: the candidates ``(R_m2c (3, 3), t_m2c (3,))``; score: ``score(R, t) -> float``,
-            higher is better explained; obs: (N, 3) observed points, metres, camera frame;
+        cands: the candidates ``(R_m2c (3, 3), t_m2c (3,))``; scores: one per candidate, higher
+            is better explained; obs: (N, 3) observed points, metres, camera frame;
             model_pts: (M, 3) metres, model frame; fit: as in :func:`verified_pose`.
     Returns:
         the new candidates ``(R, t)``, at most 3 ``n``.
     """
     turns = [F for F in HALF_TURNS if twins is None or not any(np.allclose(F, S, atol=1e-6) for S in twins)]
-    sc = [score(R, t) for R, t in cands]
     out = []
-    for j in sorted(range(len(cands)), key=lambda j: -sc[j])[:n]:
+    for j in sorted(range(len(cands)), key=lambda j: -scores[j])[:n]:
         R, t = cands[j]
         c = R @ centre_m + t
         for F in turns:
@@ -212,14 +211,22 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
     tree = cKDTree(np.asarray(model_pts, np.float64))
     w_free = float(m.hypothesis_free_space) if view is not None else 0.0
 
-    def geo_score(R, t, fit_key=None):
-        f = (fit_key or depth_fitness(tree, obs, R, t, m.hypothesis_inlier_m))[0]
-        return f - (w_free * free_space_violation(model_pts, R, t, view[0], view[1], m.hypothesis_inlier_m)
-                    if w_free > 0 else 0.0)
+    def fitness(R, t):
+        facing = facing_camera(normals, model_pts, R, t) if m.hypothesis_visible and normals is not None else None
+        seen = tree if facing is None or facing.sum() < 10 else cKDTree(np.asarray(model_pts, np.float64)[facing])
+        return depth_fitness(seen, obs, R, t, m.hypothesis_inlier_m)
 
+    keys, geo = [], []
+
+    def score_new():                                # each candidate is scored once, when it joins
+        for R, t in cands[len(keys):]:
+            keys.append(fitness(R, t))
+            geo.append(keys[-1][0] - (w_free * free_space_violation(model_pts, R, t, view[0], view[1],
+                                                                    m.hypothesis_inlier_m) if w_free > 0 else 0.0))
+
+    score_new()
     if m.hypothesis_flips > 0:
-        cands += flipped_candidates(cands, geo_score, obs, model_pts, centre_m, fit, int(m.hypothesis_flips),
-                                    twins)
+        cands += flipped_candidates(cands, geo, obs, model_pts, centre_m, fit, int(m.hypothesis_flips), twins)
     group = list(range(len(cands)))                 # twins join the group of the pose they turn
     if m.hypothesis_twins and twins is not None and len(twins):
         for g, (R0_, t0_) in enumerate(list(cands)):      # the same surface: no fit until chosen
@@ -227,13 +234,7 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
             for S in np.asarray(twins, np.float64):
                 cands.append((R0_ @ S, c - R0_ @ S @ centre_m))
                 group.append(g)
-    def fitness(R, t):
-        facing = facing_camera(normals, model_pts, R, t) if m.hypothesis_visible and normals is not None else None
-        seen = tree if facing is None or facing.sum() < 10 else cKDTree(np.asarray(model_pts, np.float64)[facing])
-        return depth_fitness(seen, obs, R, t, m.hypothesis_inlier_m)
-
-    keys = [fitness(R, t) for R, t in cands]
-    geo = [geo_score(R, t, k) for k, (R, t) in zip(keys, cands)]
+    score_new()
     within = list(geo)                              # how a group's members are ranked among themselves
     w_col = float(m.hypothesis_colour) if colour is not None else 0.0
     if w_col > 0 and len(set(group)) < len(group):

@@ -182,8 +182,8 @@ def test_flips_skip_geometric_twins_and_follow_the_score():
     R0, R1 = np.eye(3), Rotation.from_rotvec((0.0, 0.3, 0.0)).as_matrix()
     cands = [(R0, np.zeros(3)), (R1, np.array([0.0, 0.0, 0.5]))]
     centre = np.array([0.01, 0.0, 0.0])
-    score = lambda R, t: float(t[2])                                          # the second is "better"
-    out = flipped_candidates(cands, score, np.zeros((0, 3)), np.zeros((0, 3)), centre, lambda o, p, R, t: (R, t), 1,
+    scores = [0.2, 0.9]                                                       # the second is better explained
+    out = flipped_candidates(cands, scores, np.zeros((0, 3)), np.zeros((0, 3)), centre, lambda o, p, R, t: (R, t), 1,
                              twins=HALF_TURNS[:1])
     assert len(out) == 2                                  # y and z turns of the second candidate only
     for (R, t), F in zip(out, HALF_TURNS[1:]):

@@ -9,7 +9,6 @@ free-space violations (session 13, with flips=3 and free space 1: the seed-1 dri
 about as well as the GT, but hide 0.9-47 % of what the camera sees behind them, the GT 0.3-8.7 %).
 """
 import csv
-import json
 import sys
 
 import numpy as np
@@ -17,6 +16,8 @@ from scipy.spatial import cKDTree
 
 import sphpose_cli.model.poses as poses
 from sphpose_cli.cli.main import app
+from sphpose_cli.data.bop import BopDataset
+from sphpose_cli.geometry.rotations import angle_between
 from sphpose_cli.model.hypotheses import depth_fitness, free_space_violation
 
 calls = []
@@ -36,12 +37,9 @@ def main(run: str, out: str, extra: list[str]) -> None:
              "--set", "model.hypotheses=10", "--set", "model.icp=true", *extra])
     except SystemExit:
         pass
-    gt = {}
-    for scene in (1, 2):
-        for im, lst in json.load(open(f"datasets/synthetic-mini/test/{scene:06d}/scene_gt.json")).items():
-            for g in lst:
-                R_g, t_g = np.reshape(g["cam_R_m2c"], (3, 3)), np.array(g["cam_t_m2c"]) / 1e3   # mm -> m
-                gt[(scene, int(im), g["obj_id"])] = (R_g, t_g)
+    ds = BopDataset("datasets/synthetic-mini")
+    gt = {(scene, im, g.obj_id): (g.R_m2c, g.t_m2c) for scene in ds.scene_ids("test")
+          for im, lst in ds.scene_gt("test", scene).items() for g in lst}
     for r in csv.DictReader(open(out + "/p.csv")):
         key = (int(r["scene_id"]), int(r["im_id"]), int(r["obj_id"]))
         R = np.array(r["R"].split(), float).reshape(3, 3)
@@ -51,7 +49,7 @@ def main(run: str, out: str, extra: list[str]) -> None:
         obs, pts, Rc, tc, (depth, K) = hit[0]
         Rg, tg = gt[key]
         tree = cKDTree(pts)
-        err = np.degrees(np.arccos(np.clip((np.trace(Rg.T @ Rc) - 1) / 2, -1, 1)))
+        err = np.degrees(angle_between(Rg, Rc))
         print(key[2], f"err {err:5.0f} deg te {np.linalg.norm(tc - tg) * 1e3:5.0f} mm n_obs {len(obs):4d}",
               f"fit chosen {depth_fitness(tree, obs, Rc, tc, 0.01)[0]:.2f}",
               f"gt {depth_fitness(tree, obs, Rg, tg, 0.01)[0]:.2f}",
