@@ -30,11 +30,12 @@ _CPU_SEG = dict(widths=(16, 32, 64, 96), psp_channels=96, psp_bins=(1, 2, 4), up
 # candidates too and colour picks among them (model.hypothesis_twins, model.hypothesis_colour). ICP
 # (model.icp, and the verification's) matches the depth to the model's camera-facing points, its
 # correspondence distance shrinking from 5 to 2 cm (graph.icp_visible, graph.icp_start_corr_m), after the
-# pose's translation is re-centred on the depth along the viewing ray (model.t_align; session 11).
+# pose's translation is re-centred on the depth along the viewing ray (model.t_align; session 11); without
+# ICP the translation is fitted to the depth, the rotation held (t_align=surface; session 14).
 _RECIPE = dict(data=dict(inplane_rot_deg=180.0), sphere=dict(norm=True), seg=dict(in_depth=True),
                graph=dict(icp_visible=True, icp_start_corr_m=0.05),
                model=dict(crop_input="image", kp_anchor=True, max_train_instances=64, max_graph_instances=8,
-                          base_spatial=True, hypothesis_twins=True, hypothesis_colour=1.0, t_align="ray"),
+                          base_spatial=True, hypothesis_twins=True, hypothesis_colour=1.0, t_align="surface"),
                loss=dict(sym_target="canonical", w_sph=1.0, seg_dice=1.0, w_trans=1.0), train=dict(batch_size=16))
 
 

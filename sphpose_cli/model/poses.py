@@ -1,7 +1,7 @@
 """Step 5 of the object stage (inference): from the heads of N objects to ``R_m2c, t_m2c``.
 
 Per object: keypoint voting (MeanShift) → Kabsch with depth, EPnP + RANSAC without → [the
-translation re-centred on the depth, ``model.t_align``] → [ICP, on the visible surface with
+translation re-centred on or fitted to the depth, ``model.t_align``] → [ICP, on the visible surface with
 ``graph.icp_visible``], or
 the direct pose of the parameter / baseline heads, and the ``model.refine=false`` variant; then,
 with ``model.hypotheses > 1`` and depth, the verification of rotation hypotheses
@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 
 from sphpose_cli.errors import SphposeError
 from sphpose_cli.geometry.camera import depth_to_points, facing_camera, project
 from sphpose_cli.model.graph import fit_pose, fit_pose_rgb, icp, params_to_pose, points_in_mask, vote_keypoints
+from sphpose_cli.model.graph.fitting import icp_radii
 from sphpose_cli.model.hypotheses import verified_pose
 from sphpose_cli.model.meta import visible_surface
 
@@ -133,11 +135,51 @@ def centroid_translation(obs: np.ndarray, mask: np.ndarray, K: np.ndarray, model
     return t
 
 
+def surface_translation(obs: np.ndarray, model_pts: np.ndarray, normals: np.ndarray | None,
+                        R: np.ndarray, t: np.ndarray, g) -> np.ndarray:
+    """``t_m2c`` fitted to the depth with the rotation ``R`` held (``model.t_align=surface``).
+
+    Every observed point finds its nearest point of the model surface facing the camera under
+    the current pose (within the radius of that round, :func:`~sphpose_cli.model.graph.fitting.icp_radii`
+    from ``g.icp_start_corr_m`` to ``g.icp_max_corr_m``), and ``t`` moves by the mean residual: the
+    least-squares translation of point-to-point pairs; the facing set is re-selected every round.
+
+    Args:
+        obs: (N, 3) masked depth points, metres, camera frame. model_pts: (M, 3) metres, model
+            frame; normals: (M, 3) or None (all points then). R: (3, 3), t: (3,) metres.
+        g: the graph config (``icp_max_corr_m``, ``icp_max_iter``, ``icp_start_corr_m``).
+    Returns:
+        (3,) float64 metres; ``t`` unchanged where fewer than 10 pairs are found.
+    """
+    R, t = np.asarray(R, np.float64), np.asarray(t, np.float64).copy()
+    obs = np.asarray(obs, np.float64)
+    for r in icp_radii(g.icp_max_corr_m, g.icp_max_iter, g.icp_start_corr_m):
+        pts = model_pts
+        if normals is not None:
+            facing = facing_camera(normals, model_pts, R, t)
+            pts = model_pts[facing] if facing.sum() >= 10 else model_pts
+        x = np.asarray(pts, np.float64) @ R.T + t
+        d, j = cKDTree(x).query(obs, k=1, distance_upper_bound=r)
+        ok = np.isfinite(d)
+        if ok.sum() < 10:
+            break
+        step = (obs[ok] - x[j[ok]]).mean(axis=0)
+        t = t + step
+        if np.linalg.norm(step) < 1e-6 and r <= g.icp_max_corr_m:
+            break
+    return t
+
+
 def refined_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.ndarray | None,
                  kp_model: np.ndarray, diam_m: float, model_pts: np.ndarray, cfg,
                  icp_ok: bool = True, model_nrm: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The refined pose of object ``i`` (arguments as :func:`final_pose`): the keypoint fit, then
-    with depth ``model.t_align`` and ICP (``model.icp``; ``icp_ok=False`` skips it)."""
+    with depth ``model.t_align`` and ICP (``model.icp``; ``icp_ok=False`` skips it).
+
+    ``t_align=surface`` fits the translation to the depth only where no ICP follows (ICP fits it,
+    with the rotation; started from the surface fit instead of the ray's re-centring, the demo's
+    ICP and verified passes scored 81.6 / 65.9 and 86.4 / 78.0 against 82.5 / 67.8 and 86.7 / 79.3):
+    before ICP it re-centres along the ray as ``ray`` does."""
     m, g = cfg.model, cfg.graph
     if "heads" not in out:                       # cnn × parameter: the baseline is the pose
         return _np(out["base_R"][i]), _np(out["base_t"][i])
@@ -160,10 +202,13 @@ def refined_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np
         R, t = _np(out["R_coarse"][i]).astype(np.float64), kp_cam[-1]
     need = depth_m is not None and (m.t_align != "none" or (icp_ok and m.icp))
     obs = depth_to_points(depth_m, K, mask)[0] if need else np.zeros((0, 3))
-    if m.t_align != "none" and len(obs) >= 10:
+    then_icp = icp_ok and m.icp and len(obs) >= 10
+    if m.t_align == "surface" and not then_icp and len(obs) >= 10:
+        t = surface_translation(obs, model_pts, model_nrm, R, t, g)
+    elif m.t_align != "none" and len(obs) >= 10:      # (``surface`` before ICP: as ``ray``)
         t = centroid_translation(obs, mask, K, model_pts, model_nrm, R, t, diam_m,
-                                 along_ray=m.t_align == "ray", centre_m=kp_model[-1])
-    if icp_ok and m.icp and len(obs) >= 10:
+                                 along_ray=m.t_align in ("ray", "surface"), centre_m=kp_model[-1])
+    if then_icp:
         R, t = icp_to_depth(obs, model_pts, R, t, g, model_nrm)
     return np.asarray(R, np.float64), np.asarray(t, np.float64)
 

@@ -31,8 +31,9 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: paper 01ac4da2cd22; before model.base_centre: mini 9e84e873bda5, small 885673c1f48d, paper 7243711d010a.
 #: Before the small profile's class head (session 12): small 21c51ed63005. Before the verification's
 #: half-turned candidates (model.hypothesis_flips) and the mini profile's free-space weight (session 13):
-#: mini d28e03def67e, small d26e5f12e4ba, paper ba775b7a59c6.
-HASHES = {"mini": "505e8b049414", "small": "f04bd4dc4f02", "paper": "d5d1bc0c3fd8"}
+#: mini d28e03def67e, small d26e5f12e4ba, paper ba775b7a59c6. Before t_align=surface (session 14): mini
+#: 505e8b049414, small f04bd4dc4f02.
+HASHES = {"mini": "4267255a5bae", "small": "be96fb6fd22d", "paper": "d5d1bc0c3fd8"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
@@ -55,8 +56,9 @@ _RECIPE = {"data.inplane_rot_deg": 180.0, "sphere.norm": True, "model.crop_input
            "seg.in_depth": True, "loss.seg_dice": 1.0, "model.base_spatial": True, "loss.w_trans": 1.0,
            # how the verification (model.hypotheses > 1) reads colour: among a pose's twins (session 10)
            "model.hypothesis_twins": True, "model.hypothesis_colour": 1.0,
-           # ICP against the camera-facing model points, coarse to fine (session 11)
-           "graph.icp_visible": True, "graph.icp_start_corr_m": 0.05, "model.t_align": "ray"}
+           # ICP against the camera-facing model points, coarse to fine (session 11); the translation fitted
+           # to the depth where no ICP follows (session 14)
+           "graph.icp_visible": True, "graph.icp_start_corr_m": 0.05, "model.t_align": "surface"}
 MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 1000, "train.object_seg_frames": 4,
                "train.epochs": 7, "train.val_every": 7,
                # the verification's half-turned candidates and free space (session 13; inference keys)

@@ -1,4 +1,5 @@
-"""The pipeline pose's translation re-centred on the depth (``model.t_align``)."""
+"""The pipeline pose's translation re-centred on (``centroid``, ``ray``) or fitted to (``surface``) the depth
+(``model.t_align``)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,8 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from sphpose_cli.model.poses import centroid_translation, weighted_median
+from sphpose_cli.config.sections import GraphConfig
+from sphpose_cli.model.poses import centroid_translation, surface_translation, weighted_median
 
 K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
 R_GT, T_GT = Rotation.from_rotvec([0.5, -0.4, 0.2]).as_matrix(), np.array([0.03, -0.02, 0.7])
@@ -67,3 +69,27 @@ def test_alignment_keeps_t_when_the_pose_shows_nothing_in_the_mask():
     obs, mask = _depth_view(mesh, np.eye(3), np.array([0.0, 0.0, 0.7]))
     t_far = np.array([0.5, 0.0, 0.7])                  # projects off the mask
     assert np.array_equal(centroid_translation(obs, mask, K, model, normals, np.eye(3), t_far, 0.12), t_far)
+
+
+def test_surface_fit_recovers_the_translation_under_the_true_rotation():
+    """``model.t_align=surface``, the rotation held, 3.6 cm off in all three axes: unoccluded, the
+    fit lands on the pose (< 1 mm); with the left half hidden the depth no longer shows where the
+    box ends on that side (every observed point also lies on the box slid a few mm along its face),
+    so it stays within 8 mm, where the median re-centring is 2.5 cm off."""
+    mesh, model, normals = _box()
+    g = GraphConfig(icp_max_corr_m=0.02, icp_max_iter=50, icp_start_corr_m=0.05)
+    t0 = T_GT + np.array([0.02, -0.015, -0.025])
+    obs, _ = _depth_view(mesh, R_GT, T_GT)
+    assert np.linalg.norm(surface_translation(obs, model, normals, R_GT, t0, g) - T_GT) < 0.001
+    obs, mask = _depth_view(mesh, R_GT, T_GT, occlude_left=True)
+    err = np.linalg.norm(surface_translation(obs, model, normals, R_GT, t0, g) - T_GT)
+    err_median = np.linalg.norm(centroid_translation(obs, mask, K, model, normals, R_GT, t0, 0.12) - T_GT)
+    assert err < 0.008 < 0.5 * err_median
+
+
+def test_surface_fit_keeps_t_without_pairs_in_reach():
+    mesh, model, normals = _box()
+    obs, _ = _depth_view(mesh, R_GT, T_GT)
+    g = GraphConfig(icp_max_corr_m=0.02, icp_max_iter=50, icp_start_corr_m=0.05)
+    t_far = T_GT + np.array([0.3, 0.0, 0.0])                        # 30 cm away: no pair within 5 cm
+    assert np.array_equal(surface_translation(obs, model, normals, R_GT, t_far, g), t_far)
