@@ -236,20 +236,18 @@ class TrainConfig(Section):
     scheduler ``cosine`` | ``constant`` with ``warmup_steps`` linear warm-up (0: 5 % of the
     steps); grad_clip: max global grad norm (0 = off); val_every: validate every this many
     epochs (0 = only after the last); log_every: a metrics line every this many steps.
-    max_steps: a step budget (0 = off): training ends after min(max_steps, epochs × steps per
-    epoch) optimiser steps, the last epoch cut short, and the LR schedule spans that total (used
-    by the ablation suites to fit a time budget; the paper trains whole epochs).
-    seg_frames: with ``model.crop_input=image``, the segmentation CNN runs (and its loss is
-    taken) on only the first this many frames of each batch (0 = all; ours, issue #13): the
-    object stage reads every frame's objects from the images, so a large batch feeds many
-    objects to the pose branches at the segmentation cost of a few frames. Ignored with
-    ``crop_input=features`` (the crops need every frame's features).
-    object_steps: before the epochs, this many steps train the object CNN, the rotation head and
-    the baseline head alone on cached zoom-in crops of the training instances (GT masks, rolled
-    about their rays by ``±data.inplane_rot_deg``), ``max_train_instances`` a step
-    (``engine/object_phase.py``; ours, issue #13; 0 = off; needs ``model.crop_input=image``).
-    object_seg_frames: each object-phase step also trains the segmentation on this many augmented
-    frames (0 = the segmentation waits for the epochs).
+    max_steps: a step budget (0 = off): training ends after min(max_steps, epochs × steps per epoch) optimiser
+    steps, the last epoch cut short, the LR schedule spanning that total (the ablation suites' budgets).
+    seg_frames: with ``model.crop_input=image``, the segmentation CNN runs (and its loss is taken) on
+    only the first this many frames of each batch (0 = all; ours, issue #13): the object stage reads
+    every frame's objects from the images, so a large batch feeds many objects to the pose branches
+    at the segmentation cost of a few frames (ignored with ``crop_input=features``).
+    object_steps: before the epochs, this many steps train the object CNN, the rotation and baseline heads
+    alone on cached zoom-in crops of the training instances (GT masks, rolled about their rays by
+    ``±data.inplane_rot_deg``), ``max_train_instances`` a step (``engine/object_phase.py``; ours, issue
+    #13; 0 = off; needs ``model.crop_input=image``). object_seg_frames: each of those steps also trains
+    the segmentation on this many augmented frames (0 = it waits for the epochs). object_lr_scale: the
+    epochs train the object phase's branches at ``lr ×`` this (1 = as the rest; ours, issue #13).
     val_minutes: also validate when the training clock (wall minutes, validation excluded) first
     passes each of these marks, during the object phase too (ours, issue #13: a learning curve
     against time, e.g. ``5,15,30,60,120``; empty = by epochs only, ``val_every``)."""
@@ -271,6 +269,7 @@ class TrainConfig(Section):
     seg_frames: int = 0
     object_steps: int = 0
     object_seg_frames: int = 0
+    object_lr_scale: float = 1.0
     val_minutes: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
@@ -290,6 +289,7 @@ class TrainConfig(Section):
         check.at_least(k("seg_frames"), self.seg_frames, 0)
         check.at_least(k("object_steps"), self.object_steps, 0)
         check.at_least(k("object_seg_frames"), self.object_seg_frames, 0)
+        check.positive(k("object_lr_scale"), self.object_lr_scale)
         for v in self.val_minutes:
             check.positive(k("val_minutes"), v)
         if list(self.val_minutes) != sorted(set(self.val_minutes)):

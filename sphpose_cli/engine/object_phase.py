@@ -160,6 +160,22 @@ def _seg_batches(train_set, n: int, seed: int):
 OBJECT_BRANCHES = ("zoom", "rot_head", "baseline", "field", "classifier")
 
 
+def param_groups(model, cfg) -> list[dict]:
+    """The epochs' AdamW parameter groups: one at ``train.lr``; with an object phase and
+    ``train.object_lr_scale`` ≠ 1, the object branches (:data:`OBJECT_BRANCHES`) in a second group
+    at ``lr × object_lr_scale``. The phase ends its cosine at 5 % of ``lr``, so the epochs' warm-up
+    to the full ``lr`` restarts the branches it has just trained (the small run's validation
+    R_coarse: 26° at 30 training minutes, the phase's middle, 64° at 60, two epochs in)."""
+    tc = cfg.train
+    scale = float(getattr(tc, "object_lr_scale", 1.0))
+    named = [(n, p) for n, p in model.named_parameters() if p.requires_grad]
+    if not (int(tc.object_steps) and getattr(model, "has_object_phase", False)) or scale == 1.0:
+        return [{"params": [p for _, p in named]}]
+    obj = [p for n, p in named if n.split(".")[0] in OBJECT_BRANCHES]
+    rest = [p for n, p in named if n.split(".")[0] not in OBJECT_BRANCHES]
+    return [{"params": rest}, {"params": obj, "lr": float(tc.lr) * scale}]
+
+
 def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress | None = None,
                      log=None, train_set=None, hook=None) -> None:
     """``cfg.train.object_steps`` AdamW steps of the object branches on ``cache`` (in place).

@@ -29,6 +29,7 @@ from sphpose_cli.engine import distributed as D
 from sphpose_cli.engine.checkpoint import (check_compatible, dataset_signature, load_checkpoint, rng_state,
                                            save_checkpoint, set_rng_state)
 from sphpose_cli.engine.logging import MetricsLog, TrainClock, plot_loss_curve, write_learning_curve
+from sphpose_cli.engine.object_phase import param_groups
 from sphpose_cli.engine.runconfig import (RESUMABLE_KEYS, Factory, batch_size_of, default_factory, diff_configs,
                                           workers_of)
 from sphpose_cli.engine.schedule import lr_factor
@@ -130,7 +131,7 @@ class _Trainer:
         ids = [self.device.index] if self.device.type == "cuda" else None
         self.ddp = (torch.nn.parallel.DistributedDataParallel(model, device_ids=ids, find_unused_parameters=True)
                     if info.enabled else model)
-        self.opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=float(cfg.train.lr),
+        self.opt = torch.optim.AdamW(param_groups(model, cfg), lr=float(cfg.train.lr),
                                      weight_decay=float(getattr(cfg.train, "weight_decay", 0.0)))
         train_frames, self.val_frames = train_val_frames(self.ds, cfg)
         self.train_set = PoseDataset(self.ds, [], self.meta, cfg, train=True, frames=train_frames)

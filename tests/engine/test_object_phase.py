@@ -1,4 +1,5 @@
-"""The object phase's crop roll is the camera roll about the crop's ray (``data/inplane.py``)."""
+"""The object phase's crop roll is the camera roll about the crop's ray (``data/inplane.py``); the
+epochs' learning rate of the branches the phase trained (``train.object_lr_scale``)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,9 @@ import numpy as np
 import torch
 
 from sphpose_cli.data.inplane import roll_frame
-from sphpose_cli.engine.object_phase import roll_about_ray
+from sphpose_cli.config import load_config
+from sphpose_cli.engine.object_phase import param_groups, roll_about_ray
+from sphpose_cli.engine.schedule import lr_factor
 from sphpose_cli.geometry.rotations import random_rotations
 from sphpose_cli.geometry.torch_rotations import ray_rotation
 from sphpose_cli.model.crops import crop_maps
@@ -41,3 +44,42 @@ def test_rolling_a_crop_on_the_optical_axis_equals_rolling_the_frame():
     assert float(diff.mean()) < 0.05 and float(diff.max()) < 0.3   # two bilinear resamplings apart
     np.testing.assert_allclose(Rr[0].numpy(), R2, atol=1e-5)
     np.testing.assert_allclose(tr[0].numpy(), t2, atol=1e-6)
+
+
+class _Net(torch.nn.Module):
+    """Top-level modules named as PoseNet's: two object branches, the segmentation, the graph."""
+
+    has_object_phase = True
+
+    def __init__(self):
+        super().__init__()
+        self.zoom, self.rot_head = torch.nn.Linear(2, 2), torch.nn.Linear(2, 3)
+        self.seg, self.gcn = torch.nn.Linear(2, 4), torch.nn.Linear(2, 5)
+
+
+def _groups(**train):
+    cfg = load_config("mini", overrides=[f"train.{k}={v}" for k, v in train.items()])
+    net = _Net()
+    opt = torch.optim.AdamW(param_groups(net, cfg), lr=cfg.train.lr)
+    return net, cfg, opt
+
+
+def test_object_branches_get_the_scaled_rate_through_the_schedule():
+    net, cfg, opt = _groups(object_lr_scale=0.1)
+    rest, obj = opt.param_groups
+    ids = lambda g: {id(p) for p in g["params"]}  # noqa: E731
+    assert ids(obj) == {id(p) for m in (net.zoom, net.rot_head) for p in m.parameters()}
+    assert ids(rest) == {id(p) for m in (net.seg, net.gcn) for p in m.parameters()}
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, 100, 10))
+    for _ in range(30):
+        opt.step()
+        sched.step()
+    f = lr_factor(30, 100, 10)
+    assert math.isclose(rest["lr"], cfg.train.lr * f, rel_tol=1e-9)
+    assert math.isclose(obj["lr"], 0.1 * cfg.train.lr * f, rel_tol=1e-9)
+
+
+def test_one_group_without_a_scale_or_without_an_object_phase():
+    for train in (dict(object_lr_scale=1.0), dict(object_lr_scale=0.1, object_steps=0)):
+        net, _, opt = _groups(**train)
+        assert len(opt.param_groups) == 1 and len(opt.param_groups[0]["params"]) == 8

@@ -32,8 +32,9 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: Before the small profile's class head (session 12): small 21c51ed63005. Before the verification's
 #: half-turned candidates (model.hypothesis_flips) and the mini profile's free-space weight (session 13):
 #: mini d28e03def67e, small d26e5f12e4ba, paper ba775b7a59c6. Before t_align=surface (session 14): mini
-#: 505e8b049414, small f04bd4dc4f02.
-HASHES = {"mini": "4267255a5bae", "small": "be96fb6fd22d", "paper": "d5d1bc0c3fd8"}
+#: 505e8b049414, small f04bd4dc4f02. Before train.object_lr_scale (session 15): mini 4267255a5bae, small
+#: be96fb6fd22d, paper d5d1bc0c3fd8.
+HASHES = {"mini": "08c2e19f6237", "small": "62be7845cf00", "paper": "24b9eb0ea840"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
@@ -43,8 +44,9 @@ HASHES = {"mini": "4267255a5bae", "small": "be96fb6fd22d", "paper": "d5d1bc0c3fd
 #: before colour and twins in the verification: mini 383aa4f00a82, small 3a5376227945, paper 01ac4da2cd22;
 #: before model.base_centre: mini 6168e2ea0714, small 21d237a85c50, paper 7243711d010a;
 #: before session 11's ICP, alignment and readout keys: mini bbdb51697ead, small b8c933049340, paper fcc812d7c56c;
-#: before model.hypothesis_flips: mini 89907e0d6f4e, small 07e2691a5b2f, paper ba775b7a59c6)
-OLD_HASHES = {"mini": "7c79cc32b961", "small": "0ad56cd6b2c3", "paper": "d5d1bc0c3fd8"}
+#: before model.hypothesis_flips: mini 89907e0d6f4e, small 07e2691a5b2f, paper ba775b7a59c6;
+#: before train.object_lr_scale: mini 7c79cc32b961, small 0ad56cd6b2c3, paper d5d1bc0c3fd8)
+OLD_HASHES = {"mini": "042ca9861bf2", "small": "eeadbdb3645a", "paper": "24b9eb0ea840"}
 
 
 #: the CPU profiles' training recipe (issue #13): zoom-in crops of the image through an object CNN,
@@ -97,7 +99,9 @@ NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.h
               "graph.icp_visible": False, "graph.icp_start_corr_m": 0.0, "model.hypothesis_visible": False,
               "model.t_align": "none", "sphere.readout_grid": 0,
               # the verification's half-turned candidates (session 13; inference key, off by default)
-              "model.hypothesis_flips": 0}
+              "model.hypothesis_flips": 0,
+              # the epochs' learning rate of the object phase's branches (session 15; 1 = as the rest)
+              "train.object_lr_scale": 1.0}
 #: deliberate changes of the CPU profiles since the golden (issue #13: the training recipe that
 #: learns poses in the demo's budget; docs/network.md, "What our own choices bought")
 PROFILE_CHANGES = {"mini": MINI_RECIPE, "small": SMALL_RECIPE, "paper": {}}
