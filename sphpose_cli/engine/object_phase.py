@@ -167,7 +167,7 @@ def param_groups(model, cfg) -> list[dict]:
     to the full ``lr`` restarts the branches it has just trained (the small run's validation
     R_coarse: 26° at 30 training minutes, the phase's middle, 64° at 60, two epochs in)."""
     tc = cfg.train
-    scale = float(getattr(tc, "object_lr_scale", 1.0))
+    scale = float(tc.object_lr_scale)
     named = [(n, p) for n, p in model.named_parameters() if p.requires_grad]
     if not (int(tc.object_steps) and getattr(model, "has_object_phase", False)) or scale == 1.0:
         return [{"params": [p for _, p in named]}]

@@ -152,13 +152,13 @@ def surface_translation(obs: np.ndarray, model_pts: np.ndarray, normals: np.ndar
         (3,) float64 metres; ``t`` unchanged where fewer than 10 pairs are found.
     """
     R, t = np.asarray(R, np.float64), np.asarray(t, np.float64).copy()
-    obs = np.asarray(obs, np.float64)
+    obs, model_pts = np.asarray(obs, np.float64), np.asarray(model_pts, np.float64)
     for r in icp_radii(g.icp_max_corr_m, g.icp_max_iter, g.icp_start_corr_m):
         pts = model_pts
         if normals is not None:
             facing = facing_camera(normals, model_pts, R, t)
             pts = model_pts[facing] if facing.sum() >= 10 else model_pts
-        x = np.asarray(pts, np.float64) @ R.T + t
+        x = pts @ R.T + t
         d, j = cKDTree(x).query(obs, k=1, distance_upper_bound=r)
         ok = np.isfinite(d)
         if ok.sum() < 10:
