@@ -18,6 +18,8 @@ SPHERE_GRIDS = (10, 20, 60, 120)
 SPHERE_ACTS = ("relu", "softplus", "square", "identity")
 MATCHINGS = ("bipartite", "closest")
 SAMPLERS = ("poisson", "stratified")
+#: ``model.t_align``'s values (docs: :class:`~sphpose_cli.config.tree.ModelConfig`)
+T_ALIGN = ("none", "centroid", "ray", "surface", "ray_surface")
 
 
 class Section:
@@ -43,7 +45,10 @@ class DataConfig(Section):
         known. color_jitter: brightness/contrast/saturation jitter amplitude in [0, 1) (0 = off).
     depth_noise_m: std of Gaussian depth noise, metres. inplane_rot_deg: training frames are
         seen by the camera rolled about its optical axis by an angle uniform in ± this many
-        degrees (exact: ``data/inplane.py``; ours, issue #13; 0 = off). workers: DataLoader worker processes
+        degrees (exact: ``data/inplane.py``; ours, issue #13; 0 = off). crop_shift / crop_scale: in
+        training, each object's zoom-in crop box moves by up to this fraction of its side along each
+        axis / its side changes by up to this fraction (GDR-Net's dynamic zoom-in, which uses 0.25 /
+        0.25; ``model.crops.jitter_boxes``; 0 = off, the paper's). workers: DataLoader worker processes
         (0 = the main process). min_visib_fract / min_visib_px: instances below either are dropped
         from ``instances`` (kept in ``label``).
     """
@@ -54,6 +59,8 @@ class DataConfig(Section):
     color_jitter: float = 0.2
     depth_noise_m: float = 0.002
     inplane_rot_deg: float = 0.0
+    crop_shift: float = 0.0
+    crop_scale: float = 0.0
     workers: int = 2
     min_visib_fract: float = 0.1
     min_visib_px: int = 20
@@ -66,6 +73,8 @@ class DataConfig(Section):
         check.at_least(self.key("inplane_rot_deg"), self.inplane_rot_deg, 0, integer=False)
         if self.inplane_rot_deg > 180:
             raise check.bad(self.key("inplane_rot_deg"), "must be <= 180 (degrees)", self.inplane_rot_deg)
+        check.fraction(self.key("crop_shift"), self.crop_shift, open_top=True)
+        check.fraction(self.key("crop_scale"), self.crop_scale, open_top=True)
         check.at_least(self.key("workers"), self.workers, 0)
         check.fraction(self.key("min_visib_fract"), self.min_visib_fract)
         check.at_least(self.key("min_visib_px"), self.min_visib_px, 0)

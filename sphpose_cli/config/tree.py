@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 from sphpose_cli.config import checks as check
 from sphpose_cli.config.profiles import PROFILES, profile_fields
-from sphpose_cli.config.sections import SAMPLERS, DataConfig, GraphConfig, SegConfig, Section, SphereConfig
+from sphpose_cli.config.sections import SAMPLERS, T_ALIGN, DataConfig, GraphConfig, SegConfig, Section, SphereConfig
 
 #: ``loss.sym_target`` values
 SYM_TARGETS = ("none", "canonical", "orbit")
@@ -44,8 +44,8 @@ class ModelConfig(Section):
         centre (the rotation still comes from the robust keypoint fit); off: the fit's own t.
     t_align: with depth at inference, the keypoint fit's translation re-centred on the masked depth
         under its rotation, before ICP (ours; ``poses.centroid_translation``): ``none`` | ``centroid``
-        (all three axes) | ``ray`` (only along the viewing ray) | ``surface`` (fitted to it, the rotation
-        held: ``poses.surface_translation``).
+        (all three axes) | ``ray`` (only along the ray) | ``surface`` (fitted to it, the rotation held:
+        ``poses.surface_translation``) | ``ray_surface`` (``ray``, then ``surface``); ``*surface`` = ``ray`` before ICP.
     mask_depth_band: with depth at inference, predicted-mask pixels farther than this many object
         diameters from the mask's median depth are dropped (0 = off; never for oracle masks).
     chamfer_points: camera-facing GT points per instance for the Chamfer loss.
@@ -160,7 +160,7 @@ class ModelConfig(Section):
         k = self.key
         for name, allowed in (("regression", ("graph", "cnn")), ("target", ("keypoints", "parameter")),
                               ("sampler", SAMPLERS), ("crop_input", ("features", "image")),
-                              ("graph_frame", ("camera", "coarse")), ("t_align", ("none", "centroid", "ray", "surface")),
+                              ("graph_frame", ("camera", "coarse")), ("t_align", T_ALIGN),
                               ("base_centre", ("regress", "softargmax", "softargmax_detached"))):
             check.one_of(k(name), getattr(self, name), allowed)
         for name in ("use_sphere", "use_depth", "refine", "icp", "oracle_masks", "coarse_feature",

@@ -9,7 +9,10 @@ then costs the crops' CNN and heads only (no frame decoding, no segmentation, no
 
 Augmentation: each crop is rolled about its own viewing ray by an angle uniform in
 ``±data.inplane_rot_deg`` (the image rotated about the crop centre; its ground truth by
-``R_ray Rz R_rayᵀ``, exact for the allocentric rotation the head predicts).
+``R_ray Rz R_rayᵀ``, exact for the allocentric rotation the head predicts); with
+``data.crop_shift`` / ``data.crop_scale`` its box is first moved and resized
+(:func:`~sphpose_cli.model.crops.jitter_boxes`), the cached crop resampled to the new box
+(zeros where it reaches past the cached one, as at the rolled corners).
 
 Resumability: the phase is short and deterministic given ``train.seed``; a run killed during it
 starts it again from the initial weights on ``--resume`` (the checkpoint written at its end has
@@ -29,7 +32,7 @@ from sphpose_cli.data.loader import EpochSampler, PoseDataset, make_loader
 from sphpose_cli.engine.schedule import lr_factor
 from sphpose_cli.geometry.torch_rotations import ray_rotation
 from sphpose_cli.model.centre_field import crop_points
-from sphpose_cli.model.crops import object_geometry
+from sphpose_cli.model.crops import jitter_boxes, object_geometry
 from sphpose_cli.model.object_losses import object_losses, total_loss
 from sphpose_cli.model.seg_loss import seg_loss
 from sphpose_cli.utils.progress import Progress
@@ -84,14 +87,15 @@ def build_crop_cache(model, dataset, progress: Progress | None = None) -> CropCa
     return CropCache(**{k: torch.cat(v) for k, v in parts.items()})
 
 
-def roll_about_ray(x: torch.Tensor, R_ray: torch.Tensor, R: torch.Tensor, t: torch.Tensor,
-                   theta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def roll_about_ray(x: torch.Tensor, R_ray: torch.Tensor, R: torch.Tensor, t: torch.Tensor, theta: torch.Tensor,
+                   zoom: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Crops rolled about their viewing rays.
 
     Args:
-        x: (N, C, Z, Z) crops; R_ray: (N, 3, 3) each crop's ray rotation
+        x: (N, C, Z, Z) crops; R_ray: (N, 3, 3) each (output) crop's ray rotation
             (``geometry.torch_rotations.ray_rotation``); R (N, 3, 3), t (N, 3): the GT pose;
-            theta: (N,) radians.
+            theta: (N,) radians. zoom: (N, 3) ``(o_u, o_v, s)`` or None: the output crop is the
+            input's box moved by ``o`` (input crop coordinates) and scaled by ``s``.
     Returns:
         ``(x', R', t')``: the crops' content rotated by ``theta`` about their centre (x towards
         y, as :func:`sphpose_cli.data.inplane.roll_rotation`; zeros enter at the corners) and the
@@ -99,8 +103,11 @@ def roll_about_ray(x: torch.Tensor, R_ray: torch.Tensor, R: torch.Tensor, t: tor
     """
     c, s = torch.cos(theta).to(x), torch.sin(theta).to(x)
     N = x.shape[0]
-    A = x.new_zeros((N, 2, 3))            # output pixel p reads the input at R2(-theta) p
+    A = x.new_zeros((N, 2, 3))            # output pixel p reads the input at s R2(-theta) p + o
     A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1] = c, s, -s, c
+    if zoom is not None:
+        A[:, :, :2] *= zoom[:, 2, None, None].to(x)
+        A[:, :, 2] = zoom[:, :2].to(x)
     grid = F.affine_grid(A, list(x.shape), align_corners=False)
     x2 = F.grid_sample(x, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
     M = R_ray @ roll_matrix(theta, x) @ R_ray.transpose(1, 2)
@@ -121,20 +128,27 @@ def roll_vectors(v: torch.Tensor, theta: torch.Tensor) -> torch.Tensor:
     return torch.einsum("nij,njhw->nihw", roll_matrix(theta, v), v)
 
 
-def object_phase_losses(model, cache: CropCache, idx: torch.Tensor, theta: torch.Tensor) -> dict:
+def object_phase_losses(model, cache: CropCache, idx: torch.Tensor, theta: torch.Tensor,
+                        jitter: torch.Tensor | None = None) -> dict:
     """The rotation-head and baseline losses (and the centre field's) of the cached instances
     ``idx`` rolled by ``theta`` (the network's own
     :func:`~sphpose_cli.model.object_losses.object_losses`: symmetry-aware targets, CE, point
     loss) and their weighted sum ``loss``. The field's depth points are taken from the unrolled
-    crops and rolled with them (content and vectors), so its targets stay exact."""
+    crops and rolled with them (content and vectors), so its targets stay exact. ``jitter``:
+    (N, 3) uniform in [0, 1) or None, the boxes' draw for :func:`jitter_boxes` (``data.crop_*``)."""
     dev = next(model.parameters()).device
     boxes, K, cls, z_ref = (getattr(cache, k)[idx].to(dev) for k in ("boxes", "K", "cls", "z_ref"))
+    zoom, cached = None, boxes
+    if jitter is not None:
+        d = model.cfg.data
+        boxes = jitter_boxes(cached, d.crop_shift, d.crop_scale, jitter.to(dev))
+        zoom = torch.cat([2 * (boxes[:, :2] - cached[:, :2]) / cached[:, 2:], boxes[:, 2:] / cached[:, 2:]], 1)
     R_ray = ray_rotation(boxes[:, :2], K)
     x = cache.x[idx].to(dev)
     n_x = x.shape[1]
     if model.field is not None:   # the crops' depth points and validity roll with them
-        x = torch.cat([x, *crop_points(x, boxes, K, z_ref, model.diam[cls - 1], R_ray)], 1)
-    x, R, t = roll_about_ray(x, R_ray, cache.R[idx].to(dev), cache.t[idx].to(dev), theta.to(dev))
+        x = torch.cat([x, *crop_points(x, cached, K, z_ref, model.diam[cls - 1], R_ray)], 1)
+    x, R, t = roll_about_ray(x, R_ray, cache.R[idx].to(dev), cache.t[idx].to(dev), theta.to(dev), zoom)
     x, extra = x[:, :n_x], x[:, n_x:]
     taps, crop = model.zoom_stage(x)
     out = model.coarse_stage(crop, boxes, K, cls, z_ref)
@@ -203,13 +217,15 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
     rng = np.random.default_rng([int(seed), 20261])
     bs = min(int(cfg.model.max_train_instances) or 64, len(cache))
     max_roll = math.radians(cfg.data.inplane_rot_deg)
+    jittered = cfg.data.crop_shift > 0 or cfg.data.crop_scale > 0
     model.train()
     if progress is not None:
         progress.start(steps, "objects")
     for step in range(1, steps + 1):
         idx = torch.from_numpy(rng.choice(len(cache), bs, replace=False))
         theta = torch.from_numpy(rng.uniform(-max_roll, max_roll, bs)).float()
-        out = object_phase_losses(model, cache, idx, theta)
+        jitter = torch.from_numpy(rng.random((bs, 3))).float() if jittered else None
+        out = object_phase_losses(model, cache, idx, theta, jitter)
         if frames is not None:
             batch = next(frames)
             dev = next(model.parameters()).device

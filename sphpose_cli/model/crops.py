@@ -34,6 +34,24 @@ def mask_boxes(masks: list[np.ndarray], margin: float) -> np.ndarray:
     return out
 
 
+def jitter_boxes(boxes: torch.Tensor, shift: float, scale: float, u: torch.Tensor) -> torch.Tensor:
+    """Crop boxes moved and resized at random, as GDR-Net's dynamic zoom-in does in training
+    (``data.crop_shift``, ``data.crop_scale``): at inference a box comes from a predicted mask.
+
+    Args:
+        boxes: (N, 3) ``(c_u, c_v, side)`` pixels. shift: the largest move of the centre along
+            each image axis, a fraction of the side. scale: the largest relative change of the
+            side. u: (N, 3) uniform in [0, 1), the caller's seeded draw (u, v, side).
+    Returns:
+        (N, 3) ``(c_u + a_u·shift·side, c_v + a_v·shift·side, side·(1 + a_s·scale))`` with
+        ``a = 2u − 1`` in [-1, 1).
+    """
+    a = (2 * u - 1).to(boxes)
+    side = boxes[:, 2]
+    return torch.stack([boxes[:, 0] + a[:, 0] * shift * side, boxes[:, 1] + a[:, 1] * shift * side,
+                        side * (1 + a[:, 2] * scale)], 1)
+
+
 def crop_grid(size: int, like: torch.Tensor) -> torch.Tensor:
     """(S,) crop coordinates of the S cell centres along one side, in [-1, 1] (``like``'s device
     and dtype): cell j sits at ``(2 j + 1) / S − 1``, pixel ``c + that · side / 2``."""

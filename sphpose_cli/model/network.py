@@ -45,7 +45,7 @@ from sphpose_cli.config import Config
 from sphpose_cli.errors import SphposeError
 from sphpose_cli.geometry.torch_rotations import R_to_rot6d, ray_rotation
 from sphpose_cli.model.centre_field import CentreField, field_outputs
-from sphpose_cli.model.crops import crop_maps, object_geometry, uv_to_crop
+from sphpose_cli.model.crops import crop_maps, jitter_boxes, object_geometry, uv_to_crop
 from sphpose_cli.model.detection import STAGES, Detection
 from sphpose_cli.model.graph import GraphDecoder, PointHead, build_graph_input, stack_graph_field, vertex_inputs
 from sphpose_cli.model.graph.anchor_frame import ANCHOR_CHANNELS, anchor_misfit, anchored_offsets, surface_tensors
@@ -145,12 +145,12 @@ class PoseNet(nn.Module):
         stage ``graphs`` (N :class:`GraphInput`) and ``heads`` (the decoder's / point head's dict:
         ``vertices`` metres, ``offsets`` / ``kp_offsets`` in diameters, ``uv``, ``centre``, ``params``).
         """
-        tick = timer or (lambda name: None)
-        m = self.cfg.model
-        logits = seg_out["logits"]
+        tick, m, d = timer or (lambda name: None), self.cfg.model, self.cfg.data
+        logits, use_d = seg_out["logits"], depth_np is not None and m.use_depth
         H, W = logits.shape[-2:]  # the image's size (feat may be at 1/seg.head_stride)
-        use_d = depth_np is not None and m.use_depth
         geo = object_geometry(objs, K, depth_np if use_d else None, self.diam, m.crop_margin, logits, self._needs_z_ref)
+        if self.training and (d.crop_shift > 0 or d.crop_scale > 0):   # GT masks' boxes, moved (data.crop_*)
+            geo["boxes"] = jitter_boxes(geo["boxes"], d.crop_shift, d.crop_scale, torch.rand(len(objs), 3))
         b_idx, cls, boxes, Kn, diam, z_ref = (geo[k] for k in ("b", "cls", "boxes", "K", "diam", "z_ref"))
         own = torch.arange(len(objs), device=logits.device)
         if self.zoom is not None:

@@ -170,6 +170,29 @@ def surface_translation(obs: np.ndarray, model_pts: np.ndarray, normals: np.ndar
     return t
 
 
+def aligned_translation(how: str, then_icp: bool, obs: np.ndarray, mask: np.ndarray, K: np.ndarray,
+                        model_pts: np.ndarray, normals: np.ndarray | None, R: np.ndarray, t: np.ndarray,
+                        diam_m: float, centre_m, g) -> np.ndarray:
+    """``t_m2c`` aligned to the masked depth as ``model.t_align = how`` says, the rotation held.
+
+    ``none``: ``t``; ``centroid`` / ``ray``: :func:`centroid_translation` (all axes / along the
+    ray); ``surface``: :func:`surface_translation` from ``t``; ``ray_surface``: ``ray``, then
+    ``surface`` (the surface fit reaches ``g.icp_start_corr_m`` at most, the ray's re-centring
+    has no reach limit). Before ICP (``then_icp``) both ``*surface`` values are ``ray``.
+
+    Args: as :func:`centroid_translation` (``centre_m`` (3,) metres, model frame) and ``g``, the
+    graph config. Returns: (3,) float64 metres.
+    """
+    if how == "none":
+        return np.asarray(t, np.float64)
+    if how != "surface" or then_icp:
+        t = centroid_translation(obs, mask, K, model_pts, normals, R, t, diam_m,
+                                 along_ray=how != "centroid", centre_m=centre_m)
+    if how.endswith("surface") and not then_icp:
+        t = surface_translation(obs, model_pts, normals, R, t, g)
+    return np.asarray(t, np.float64)
+
+
 def refined_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.ndarray | None,
                  kp_model: np.ndarray, diam_m: float, model_pts: np.ndarray, cfg,
                  icp_ok: bool = True, model_nrm: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -203,11 +226,9 @@ def refined_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np
     need = depth_m is not None and (m.t_align != "none" or (icp_ok and m.icp))
     obs = depth_to_points(depth_m, K, mask)[0] if need else np.zeros((0, 3))
     then_icp = icp_ok and m.icp and len(obs) >= 10
-    if m.t_align == "surface" and not then_icp and len(obs) >= 10:
-        t = surface_translation(obs, model_pts, model_nrm, R, t, g)
-    elif m.t_align != "none" and len(obs) >= 10:      # (``surface`` before ICP: as ``ray``)
-        t = centroid_translation(obs, mask, K, model_pts, model_nrm, R, t, diam_m,
-                                 along_ray=m.t_align in ("ray", "surface"), centre_m=kp_model[-1])
+    if len(obs) >= 10:
+        t = aligned_translation(m.t_align, then_icp, obs, mask, K, model_pts, model_nrm, R, t, diam_m,
+                                kp_model[-1], g)
     if then_icp:
         R, t = icp_to_depth(obs, model_pts, R, t, g, model_nrm)
     return np.asarray(R, np.float64), np.asarray(t, np.float64)

@@ -14,7 +14,7 @@ from sphpose_cli.engine.object_phase import param_groups, roll_about_ray
 from sphpose_cli.engine.schedule import lr_factor
 from sphpose_cli.geometry.rotations import random_rotations
 from sphpose_cli.geometry.torch_rotations import ray_rotation
-from sphpose_cli.model.crops import crop_maps
+from sphpose_cli.model.crops import crop_maps, jitter_boxes
 
 
 def test_rolling_a_crop_on_the_optical_axis_equals_rolling_the_frame():
@@ -44,6 +44,39 @@ def test_rolling_a_crop_on_the_optical_axis_equals_rolling_the_frame():
     assert float(diff.mean()) < 0.05 and float(diff.max()) < 0.3   # two bilinear resamplings apart
     np.testing.assert_allclose(Rr[0].numpy(), R2, atol=1e-5)
     np.testing.assert_allclose(tr[0].numpy(), t2, atol=1e-6)
+
+
+def test_jittered_box_by_hand():
+    """``jitter_boxes``: ``a = 2u − 1`` scales the largest move and resize (u = 0.5: unchanged)."""
+    box = torch.tensor([[50.0, 40.0, 20.0], [50.0, 40.0, 20.0], [50.0, 40.0, 20.0]])
+    u = torch.tensor([[0.5, 0.5, 0.5], [1.0, 0.0, 1.0], [0.75, 0.25, 0.0]])
+    out = jitter_boxes(box, 0.25, 0.2, u)
+    np.testing.assert_allclose(out.numpy(), [[50, 40, 20], [55, 35, 24], [52.5, 37.5, 16]], atol=1e-5)
+
+
+def test_resampling_the_cached_crop_equals_cropping_the_jittered_box():
+    """The object phase's jitter (``data.crop_shift`` / ``crop_scale``): the cached crop resampled
+    to the moved, resized box is the frame's crop of that box (a linear image: bilinear sampling is
+    exact, so they agree to rounding where the new box lies inside the cached one), rolled too:
+    the roll of the frame's crop of the new box; the pose moves by the new box's ray only."""
+    H, W = 96, 128
+    v, u = np.mgrid[0:H, 0:W]
+    img = torch.from_numpy((0.3 * u + 0.7 * v).astype(np.float32))[None, None]
+    box = torch.tensor([[60.0, 50.0, 48.0]])
+    new = jitter_boxes(box, 0.2, 0.25, torch.tensor([[0.7, 0.4, 0.1]]))          # inside `box`
+    assert float((new[0, 2] / 2 + (new[0, :2] - box[0, :2]).abs().max()) - box[0, 2] / 2) < 0
+    zoom = torch.cat([2 * (new[:, :2] - box[:, :2]) / box[:, 2:], new[:, 2:] / box[:, 2:]], 1)
+    K = torch.tensor([[[150.0, 0, 63.5], [0, 150.0, 47.5], [0, 0, 1]]])
+    R, t = torch.eye(3)[None], torch.tensor([[0.0, 0.0, 0.5]])
+    R_ray = ray_rotation(new[:, :2], K)
+    for th in (0.0, 0.6):
+        x2, Rr, tr = roll_about_ray(crop_maps(img, torch.tensor([0]), box, 32), R_ray, R, t, torch.tensor([th]), zoom)
+        direct, *_ = roll_about_ray(crop_maps(img, torch.tensor([0]), new, 32), R_ray, R, t, torch.tensor([th]))
+        yy, xx = torch.meshgrid(torch.arange(32) - 15.5, torch.arange(32) - 15.5, indexing="ij")
+        inner = (xx ** 2 + yy ** 2) < 14 ** 2        # away from the rolled corners' zeros
+        assert float((x2 - direct)[0, 0][inner].abs().max()) < 1e-3
+        if th == 0.0:
+            assert torch.allclose(Rr, R, atol=1e-6) and torch.allclose(tr, t, atol=1e-6)
 
 
 class _Net(torch.nn.Module):

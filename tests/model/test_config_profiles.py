@@ -33,8 +33,9 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: half-turned candidates (model.hypothesis_flips) and the mini profile's free-space weight (session 13):
 #: mini d28e03def67e, small d26e5f12e4ba, paper ba775b7a59c6. Before t_align=surface (session 14): mini
 #: 505e8b049414, small f04bd4dc4f02. Before train.object_lr_scale (session 15): mini 4267255a5bae, small
-#: be96fb6fd22d, paper d5d1bc0c3fd8.
-HASHES = {"mini": "08c2e19f6237", "small": "62be7845cf00", "paper": "24b9eb0ea840"}
+#: be96fb6fd22d, paper d5d1bc0c3fd8. Before data.crop_shift / crop_scale (session 16): mini 08c2e19f6237,
+#: small 62be7845cf00, paper 24b9eb0ea840.
+HASHES = {"mini": "38f3dfd29c71", "small": "f044fcbb7dce", "paper": "3efb088df36e"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
@@ -45,8 +46,9 @@ HASHES = {"mini": "08c2e19f6237", "small": "62be7845cf00", "paper": "24b9eb0ea84
 #: before model.base_centre: mini 6168e2ea0714, small 21d237a85c50, paper 7243711d010a;
 #: before session 11's ICP, alignment and readout keys: mini bbdb51697ead, small b8c933049340, paper fcc812d7c56c;
 #: before model.hypothesis_flips: mini 89907e0d6f4e, small 07e2691a5b2f, paper ba775b7a59c6;
-#: before train.object_lr_scale: mini 7c79cc32b961, small 0ad56cd6b2c3, paper d5d1bc0c3fd8)
-OLD_HASHES = {"mini": "042ca9861bf2", "small": "eeadbdb3645a", "paper": "24b9eb0ea840"}
+#: before train.object_lr_scale: mini 7c79cc32b961, small 0ad56cd6b2c3, paper d5d1bc0c3fd8;
+#: before data.crop_shift / crop_scale: mini 042ca9861bf2, small eeadbdb3645a, paper 24b9eb0ea840)
+OLD_HASHES = {"mini": "56b6481754f8", "small": "4912cb6a6d74", "paper": "3efb088df36e"}
 
 
 #: the CPU profiles' training recipe (issue #13): zoom-in crops of the image through an object CNN,
@@ -101,7 +103,9 @@ NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.h
               # the verification's half-turned candidates (session 13; inference key, off by default)
               "model.hypothesis_flips": 0,
               # the epochs' learning rate of the object phase's branches (session 15; 1 = as the rest)
-              "train.object_lr_scale": 1.0}
+              "train.object_lr_scale": 1.0,
+              # the zoom-in crops' boxes moved and resized in training (session 16; off by default)
+              "data.crop_shift": 0.0, "data.crop_scale": 0.0}
 #: deliberate changes of the CPU profiles since the golden (issue #13: the training recipe that
 #: learns poses in the demo's budget; docs/network.md, "What our own choices bought")
 PROFILE_CHANGES = {"mini": MINI_RECIPE, "small": SMALL_RECIPE, "paper": {}}

@@ -8,8 +8,8 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from sphpose_cli.config.sections import GraphConfig
-from sphpose_cli.model.poses import centroid_translation, surface_translation, weighted_median
+from sphpose_cli.config.sections import T_ALIGN, GraphConfig
+from sphpose_cli.model.poses import aligned_translation, centroid_translation, surface_translation, weighted_median
 
 K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
 R_GT, T_GT = Rotation.from_rotvec([0.5, -0.4, 0.2]).as_matrix(), np.array([0.03, -0.02, 0.7])
@@ -93,3 +93,21 @@ def test_surface_fit_keeps_t_without_pairs_in_reach():
     g = GraphConfig(icp_max_corr_m=0.02, icp_max_iter=50, icp_start_corr_m=0.05)
     t_far = T_GT + np.array([0.3, 0.0, 0.0])                        # 30 cm away: no pair within 5 cm
     assert np.array_equal(surface_translation(obs, model, normals, R_GT, t_far, g), t_far)
+
+
+def test_ray_then_surface_reaches_a_start_beyond_the_surface_fit():
+    """``model.t_align=ray_surface``: a start 9 cm too near along the ray and 1 cm aside (the demo's
+    large print boxes) is beyond the surface fit's 5 cm reach, so ``surface`` alone stays centimetres
+    off; re-centred along the ray first, the surface fit lands on the pose (< 1 mm). Before ICP
+    both ``*surface`` values are the ray's re-centring."""
+    mesh, model, normals = _box()
+    obs, mask = _depth_view(mesh, R_GT, T_GT)
+    g = GraphConfig(icp_max_corr_m=0.02, icp_max_iter=50, icp_start_corr_m=0.05)
+    ray = T_GT / np.linalg.norm(T_GT)
+    t0 = T_GT - 0.09 * ray + np.cross(ray, [0.0, 1.0, 0.0]) * 0.01
+    args = (obs, mask, K, model, normals, R_GT, t0, 0.12, np.zeros(3), g)
+    err = {how: np.linalg.norm(aligned_translation(how, False, *args) - T_GT) for how in T_ALIGN}
+    assert err["ray_surface"] < 0.001 and err["surface"] > 0.02 and err["none"] > 0.08
+    t_ray = aligned_translation("ray", True, *args)
+    for how in ("surface", "ray_surface"):
+        assert np.array_equal(aligned_translation(how, True, *args), t_ray)

@@ -68,7 +68,7 @@ def test_so3_norm_is_equivariant_and_normalises_each_channel():
     assert torch.allclose(centred.pow(2).mean(dim=(0, 2)), torch.ones(3), atol=1e-3)  # eps 1e-8 vs 1e-4
     # the l = 0 coefficient is the mean of the function over SO(3): the bias shifts exactly it
     assert torch.allclose((out - centred)[..., 0], norm.bias.detach().expand(4, 3))
-    assert float((out - centred)[..., 1:].abs().max()) == 0.0
+    assert float((out - centred)[..., 1:].abs().max().detach()) == 0.0
     # eval mode uses the running RMS (one training step moves it by `momentum` toward the batch's)
     norm = SO3Norm(3, bias=False)
     norm(F)
