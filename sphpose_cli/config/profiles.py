@@ -49,7 +49,8 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
     # lr 4e-3, the recipe with 1,000 object steps (each with 4 segmentation frames; session 9), then 7 epochs
     # of 24 steps.
     "mini": _with_recipe({
-        "data": dict(workers=1),
+        # the zoom-in crops' boxes moved / resized by up to 5 % in training (session 16)
+        "data": dict(workers=1, crop_shift=0.05, crop_scale=0.05),
         "seg": dict(_CPU_SEG, dropout=0.0),
         # L = 4 (tests, ablations)
         "sphere": dict(lmax=4, proj_channels=16, proj_bandwidth=8, s2_channels=8, so3_channels=(8, 8, 8, 1),

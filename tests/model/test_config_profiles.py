@@ -34,8 +34,8 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: mini d28e03def67e, small d26e5f12e4ba, paper ba775b7a59c6. Before t_align=surface (session 14): mini
 #: 505e8b049414, small f04bd4dc4f02. Before train.object_lr_scale (session 15): mini 4267255a5bae, small
 #: be96fb6fd22d, paper d5d1bc0c3fd8. Before data.crop_shift / crop_scale (session 16): mini 08c2e19f6237,
-#: small 62be7845cf00, paper 24b9eb0ea840.
-HASHES = {"mini": "38f3dfd29c71", "small": "f044fcbb7dce", "paper": "3efb088df36e"}
+#: small 62be7845cf00, paper 24b9eb0ea840; before the mini profile's 5 % crop jitter: mini 38f3dfd29c71.
+HASHES = {"mini": "6fb4299264b2", "small": "f044fcbb7dce", "paper": "3efb088df36e"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
@@ -66,7 +66,9 @@ _RECIPE = {"data.inplane_rot_deg": 180.0, "sphere.norm": True, "model.crop_input
 MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 1000, "train.object_seg_frames": 4,
                "train.epochs": 7, "train.val_every": 7,
                # the verification's half-turned candidates and free space (session 13; inference keys)
-               "model.hypothesis_flips": 3, "model.hypothesis_free_space": 1.0}
+               "model.hypothesis_flips": 3, "model.hypothesis_free_space": 1.0,
+               # the zoom-in crops' boxes jittered in training (session 16)
+               "data.crop_shift": 0.05, "data.crop_scale": 0.05}
 SMALL_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 2000, "train.object_seg_frames": 8,
                 "train.epochs": 13,
                 "train.lr": 0.004, "train.seg_frames": 8, "train.val_every": 0,
