@@ -65,6 +65,11 @@ class DataConfig(Section):
     min_visib_fract: float = 0.1
     min_visib_px: int = 20
 
+    @property
+    def jitters_crops(self) -> bool:
+        """Whether training moves or resizes the crops' boxes (``crop_shift`` or ``crop_scale`` > 0)."""
+        return self.crop_shift > 0 or self.crop_scale > 0
+
     def __post_init__(self) -> None:
         if self.image_size is not None:
             check.sizes(self.key("image_size"), self.image_size, 2)

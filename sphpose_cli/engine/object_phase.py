@@ -217,14 +217,13 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
     rng = np.random.default_rng([int(seed), 20261])
     bs = min(int(cfg.model.max_train_instances) or 64, len(cache))
     max_roll = math.radians(cfg.data.inplane_rot_deg)
-    jittered = cfg.data.crop_shift > 0 or cfg.data.crop_scale > 0
     model.train()
     if progress is not None:
         progress.start(steps, "objects")
     for step in range(1, steps + 1):
         idx = torch.from_numpy(rng.choice(len(cache), bs, replace=False))
         theta = torch.from_numpy(rng.uniform(-max_roll, max_roll, bs)).float()
-        jitter = torch.from_numpy(rng.random((bs, 3))).float() if jittered else None
+        jitter = torch.from_numpy(rng.random((bs, 3))).float() if cfg.data.jitters_crops else None
         out = object_phase_losses(model, cache, idx, theta, jitter)
         if frames is not None:
             batch = next(frames)

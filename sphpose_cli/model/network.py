@@ -149,7 +149,7 @@ class PoseNet(nn.Module):
         logits, use_d = seg_out["logits"], depth_np is not None and m.use_depth
         H, W = logits.shape[-2:]  # the image's size (feat may be at 1/seg.head_stride)
         geo = object_geometry(objs, K, depth_np if use_d else None, self.diam, m.crop_margin, logits, self._needs_z_ref)
-        if self.training and (d.crop_shift > 0 or d.crop_scale > 0):   # GT masks' boxes, moved (data.crop_*)
+        if self.training and d.jitters_crops:            # the GT masks' boxes, moved (data.crop_*)
             geo["boxes"] = jitter_boxes(geo["boxes"], d.crop_shift, d.crop_scale, torch.rand(len(objs), 3))
         b_idx, cls, boxes, Kn, diam, z_ref = (geo[k] for k in ("b", "cls", "boxes", "K", "diam", "z_ref"))
         own = torch.arange(len(objs), device=logits.device)

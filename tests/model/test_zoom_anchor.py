@@ -256,3 +256,26 @@ def test_every_ablation_variant_trains_on_the_recipe(tiny, variant):
     assert torch.isfinite(res["loss"])
     dets = net.predict(batch["rgb"], batch["depth"] if cfg.model.use_depth else None, batch["K"])
     assert len(dets) == batch["rgb"].shape[0]
+
+
+def test_training_crops_jitter_their_boxes_and_inference_crops_do_not(tiny):
+    """``data.crop_shift`` / ``crop_scale`` in the epochs (``PoseNet._objects``): in training every
+    box moves by at most ``shift · side`` per axis and its side changes by at most ``scale``, and
+    some do; in eval mode the boxes are the masks' own (``crops.mask_boxes``)."""
+    torch.manual_seed(0)
+    net = build_model(tiny.config(*ZOOM, "data.crop_shift=0.1", "data.crop_scale=0.2"), tiny.meta())
+    batch = tiny.batch()
+    objs = _objects(batch)
+    depth = batch["depth"][:, 0].numpy()
+    own = torch.tensor(mask_boxes([o["mask"] for o in objs], net.cfg.model.crop_margin), dtype=torch.float32)
+    with torch.no_grad():
+        seg = net.seg(batch["rgb"])
+        net.eval()
+        plain = net._objects(seg, objs, batch["K"], depth, np.random.default_rng(0), rgb=batch["rgb"])["boxes"]
+        net.train()
+        moved = net._objects(seg, objs, batch["K"], depth, np.random.default_rng(0), rgb=batch["rgb"])["boxes"]
+    torch.testing.assert_close(plain, own)
+    side = own[:, 2]
+    assert bool(((moved[:, :2] - own[:, :2]).abs() <= 0.1 * side[:, None] + 1e-4).all())
+    assert bool(((moved[:, 2] / side - 1).abs() <= 0.2 + 1e-6).all())
+    assert float((moved - own).abs().max()) > 0.1
