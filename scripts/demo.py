@@ -12,6 +12,7 @@ are redone only when their inputs are newer). Run with ``.venv/bin/python script
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -37,6 +38,9 @@ VERIFIED = RES / "verified"  # the same run, K rotation hypotheses verified agai
 # verified pass took 18 min at 5)
 HYPOTHESES = 10 if PROFILE == "mini" else 5
 SPHPOSE = [sys.executable, "-m", "sphpose_cli"]
+# the split passes predict their frames in this many one-thread processes (the same poses; the
+# verification's numpy runs on one core a process: 173 s of the demo on one process)
+JOBS = ["--jobs", str(max(1, min(os.cpu_count() or 1, 4)))]
 
 
 def label(extra: str = "") -> str:
@@ -133,7 +137,7 @@ def steps():
         ck = RUN / "checkpoints" / "best.pt"
         if newer(PREDS, ck):
             return "skipped (predictions are newer than the checkpoint)"
-        sh(["infer", "--run", RUN, "--data", DATA, "--split", "test", "--out", PREDS])
+        sh(["infer", "--run", RUN, "--data", DATA, "--split", "test", "--out", PREDS, *JOBS])
 
     def evaluate():
         if newer(RES / "table_ycb.csv", PREDS):
@@ -145,7 +149,7 @@ def steps():
         preds = ICP / "predictions.csv"
         if newer(ICP / "table_ycb.csv", RUN / "checkpoints" / "best.pt"):
             return "skipped (the ICP table is newer than the checkpoint)"
-        sh(["infer", "--run", RUN, "--data", DATA, "--split", "test", "--out", preds, "--set", "model.icp=true"])
+        sh(["infer", "--run", RUN, "--data", DATA, "--split", "test", "--out", preds, "--set", "model.icp=true", *JOBS])
         sh(["eval", "--data", DATA, "--predictions", preds, "--split", "test", "--table", "ycb", "--out", ICP,
             "--name", label(" + ICP")])
 
@@ -154,7 +158,7 @@ def steps():
         if newer(VERIFIED / "table_ycb.csv", RUN / "checkpoints" / "best.pt"):
             return "skipped (the verified table is newer than the checkpoint)"
         sh(["infer", "--run", RUN, "--data", DATA, "--split", "test", "--out", preds,
-            "--set", f"model.hypotheses={HYPOTHESES}", "--set", "model.icp=true"])
+            "--set", f"model.hypotheses={HYPOTHESES}", "--set", "model.icp=true", *JOBS])
         sh(["eval", "--data", DATA, "--predictions", preds, "--split", "test", "--table", "ycb", "--out", VERIFIED,
             "--name", label(f" + {HYPOTHESES} hypotheses verified by depth and colour")])
 

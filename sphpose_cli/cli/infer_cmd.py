@@ -24,6 +24,8 @@ def infer_cmd(
     split: Annotated[str, typer.Option("--split", help="BOP split folder (split mode).")] = "test",
     oracle_masks: Annotated[bool, typer.Option("--oracle-masks", help="Use GT masks (split mode).")] = False,
     device: DeviceOpt = "cpu",
+    jobs: Annotated[int, typer.Option("--jobs", help="Split mode on the CPU: predict the frames in this many "
+                                      "processes of one thread each (the same poses).")] = 1,
     set_: SetOpt = None,
 ) -> None:
     """Estimate poses with a trained run: one frame (--rgb, --K; --out is a folder for poses.json
@@ -33,7 +35,8 @@ def infer_cmd(
 
     with RichProgress(unit="frames", transient=True) as progress:
         res = run_infer(run, out, rgb=rgb, K=K, depth=depth, depth_scale_mm=depth_scale, data=data, split=split,
-                        oracle_masks=oracle_masks, device=device, overrides=list(set_ or []), progress=progress)
+                        oracle_masks=oracle_masks, device=device, overrides=list(set_ or []), progress=progress,
+                        jobs=jobs)
     if res.mode == "split":
         console.print(f"{res.rows} poses on {res.frames} frames ({res.mean_s * 1000:.0f} ms per frame) → {out}")
         return

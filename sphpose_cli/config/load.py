@@ -53,7 +53,7 @@ SINCE_KEYS = ("data.inplane_rot_deg", "sphere.norm", "model.crop_input", "model.
               # inference keys, but an older run infers as it did (its predictions reproduce)
               "model.hypothesis_twins", "model.hypothesis_colour", "model.base_centre",
               "graph.icp_visible", "graph.icp_start_corr_m", "model.t_align", "model.hypothesis_flips",
-              "model.hypothesis_free_space")
+              "model.hypothesis_free_space", "model.rgb_translation")
 _ALWAYS_WRITTEN = (("model", "crop_size"), ("seg", "widths"), ("train", "epochs"), ("graph", "grid_size"))
 
 #: keys ``sphpose infer --set`` may change on a trained run: read after the weights (masks,
@@ -61,7 +61,7 @@ _ALWAYS_WRITTEN = (("model", "crop_size"), ("seg", "widths"), ("train", "epochs"
 #: or meaning depends on them.
 INFERENCE_KEYS = frozenset({
     "model.refine", "model.icp", "model.oracle_masks", "model.use_depth", "model.mask_depth_band",
-    "model.min_mask_px", "model.t_from_centre", "model.t_align", "model.sampler",
+    "model.min_mask_px", "model.t_from_centre", "model.t_align", "model.rgb_translation", "model.sampler",
     "model.hypotheses", "model.hypothesis_nms_cells", "model.hypothesis_inlier_m", "model.hypothesis_free_space",
     "model.hypothesis_colour", "model.hypothesis_colour_tol", "model.hypothesis_twins", "model.hypothesis_visible",
     "model.hypothesis_flips", "model.class_seg_weight",

@@ -29,27 +29,25 @@ class ModelConfig(Section):
         ``regression=graph`` the graph decoder gets its pooled parameter head).
     use_depth: depth-initialised graph and Kabsch fit; off → plane at the mean depth, PnP.
     refine: off → pose = coarse rotation + the baseline head's translation (no graph stage).
-    icp: ICP refinement against depth after the fit (paper: off; ``graph.icp_*`` its knobs).
-    oracle_masks: GT masks at inference when ground truth is given.
-    crop_size: side of the square per-object feature crop fed to the rotation head, cells (≥ 4).
-    crop_margin: relative margin added around the mask's bounding box for the crop.
+    icp: ICP against depth after the fit (paper: off; ``graph.icp_*``); oracle_masks: GT masks at inference.
+    crop_size: side of the rotation head's square feature crop, cells (≥ 4); crop_margin: its margin.
     coarse_feature: give every vertex the coarse rotation (6D, detached) as extra features.
-    kp_clamp: keypoint/deformation offsets are predicted in object diameters, targets clamped
-        to ±kp_clamp. kp_relative: the head predicts each keypoint relative to the vertices'
-        centroid (the vertex's own offset from it is subtracted analytically); the votes and the
-        loss (keypoint − vertex) are unchanged; off: the head predicts keypoint − vertex.
+    kp_clamp: offsets are predicted in object diameters, targets clamped to ±kp_clamp. kp_relative:
+        the head predicts each keypoint relative to the vertices' centroid (the vertex's own offset
+        subtracted analytically; votes and loss unchanged); off: it predicts keypoint − vertex.
     global_feature: width of a PointNet-style object descriptor (max-pooled MLP of the level-0
         vertex features and coordinates) appended to every vertex's input (ours; 0 = off).
-    t_from_centre: with depth, the translation puts the model's centre keypoint on the voted
-        centre (the rotation still comes from the robust keypoint fit); off: the fit's own t.
-    t_align: with depth at inference, the keypoint fit's translation re-centred on the masked depth
-        under its rotation, before ICP (ours; ``poses.centroid_translation``): ``none`` | ``centroid``
-        (all three axes) | ``ray`` (only along the ray) | ``surface`` (fitted to it, the rotation held:
-        ``poses.surface_translation``) | ``ray_surface`` (``ray``, then ``surface``); ``*surface`` = ``ray`` before ICP.
+    t_from_centre: with depth, t puts the model's centre keypoint on the voted centre; off: the fit's t.
+    t_align: with depth at inference, the fit's translation re-centred on the masked depth under its
+        rotation (ours; ``poses.centroid_translation``): ``none`` | ``centroid`` (3 axes) | ``ray`` (along
+        the ray) | ``surface`` (fitted to it, the rotation held: ``poses.surface_translation``) |
+        ``ray_surface`` (``ray``, then ``surface``); before ICP ``*surface`` = ``ray``.
+    rgb_translation: without depth, ``none`` | ``silhouette``: the translation refitted so the model's
+        silhouette under the pose's rotation covers the mask (``model/silhouette.py``; ours).
     mask_depth_band: with depth at inference, predicted-mask pixels farther than this many object
         diameters from the mask's median depth are dropped (0 = off; never for oracle masks).
-    chamfer_points: camera-facing GT points per instance for the Chamfer loss.
-    loss_points: model points per object for the parameter (ADD-style) loss.
+    chamfer_points: camera-facing GT points per instance for the Chamfer loss; loss_points: model
+        points per object for the parameter (ADD-style) loss.
     min_mask_px: predicted masks with fewer pixels are not detections.
     max_train_instances: at most this many instances per batch enter the per-object losses
         (a seeded random subset; 0 = all). max_graph_instances: of those, the graph stage (and
@@ -129,6 +127,7 @@ class ModelConfig(Section):
     global_feature: int = 0
     t_from_centre: bool = True
     t_align: str = "none"
+    rgb_translation: str = "none"
     mask_depth_band: float = 0.0
     chamfer_points: int = 1000
     loss_points: int = 500
@@ -161,6 +160,7 @@ class ModelConfig(Section):
         for name, allowed in (("regression", ("graph", "cnn")), ("target", ("keypoints", "parameter")),
                               ("sampler", SAMPLERS), ("crop_input", ("features", "image")),
                               ("graph_frame", ("camera", "coarse")), ("t_align", T_ALIGN),
+                              ("rgb_translation", ("none", "silhouette")),
                               ("base_centre", ("regress", "softargmax", "softargmax_detached"))):
             check.one_of(k(name), getattr(self, name), allowed)
         for name in ("use_sphere", "use_depth", "refine", "icp", "oracle_masks", "coarse_feature",

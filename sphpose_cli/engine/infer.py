@@ -108,16 +108,18 @@ def load_run(run_dir: str | Path, device: str = "cpu", factory: Factory | None =
 
 
 def predict_frames(model, dataset, device, oracle_masks: bool = False, use_depth: bool = True,
-                   progress: Progress | None = None) -> list[FramePrediction]:
+                   progress: Progress | None = None, jobs: int = 1) -> list[FramePrediction]:
     """Run ``model.predict`` on every frame of a :class:`~sphpose_cli.data.loader.PoseDataset`.
 
     Args:
         dataset: frames to predict (not augmented). oracle_masks: pass the GT instances so the
             network uses GT masks. use_depth: False feeds ``depth=None`` (RGB-only path).
         progress: one stage "infer" counting frames.
+        jobs: > 1 on the CPU: that many worker processes of one thread each
+            (``engine/frame_workers.py``; the same poses).
     Returns:
         one :class:`FramePrediction` per frame, in dataset order; ``seconds`` includes the
-        network only (not the image reading).
+        network only (not the image reading; with ``jobs`` > 1, on one thread).
     """
     from sphpose_cli.data.loader import collate
 
@@ -125,6 +127,13 @@ def predict_frames(model, dataset, device, oracle_masks: bool = False, use_depth
     model.eval()
     progress = or_null(progress)
     progress.start(len(dataset), "infer")
+    if jobs > 1 and device.type == "cpu":
+        from sphpose_cli.engine.frame_workers import predicted_frames
+
+        for frame, dets, seconds in predicted_frames(model, dataset, jobs, oracle_masks, use_depth):
+            out.append(FramePrediction(frame, dets, seconds))
+            progress.advance(1)
+        return out
     for i in range(len(dataset)):
         b = collate([dataset[i]])
         rgb, K = b["rgb"].to(device), b["K"].to(device)
@@ -303,10 +312,11 @@ def run_meshes(run: LoadedRun) -> dict | None:
         return None
 
 
-def infer_split(run: LoadedRun, data: Path, split: str, out_csv: Path, progress: Progress | None = None) -> dict:
-    """Predict every frame of a split into a BOP CSV; returns {frames, rows, mean_s}. The GT
-    instances reach the network when the run's config says ``model.oracle_masks``
-    (``--oracle-masks`` or ``--set model.oracle_masks=true``)."""
+def infer_split(run: LoadedRun, data: Path, split: str, out_csv: Path, progress: Progress | None = None,
+                jobs: int = 1) -> dict:
+    """Predict every frame of a split into a BOP CSV (``jobs``: :func:`predict_frames`'s); returns
+    {frames, rows, mean_s}. The GT instances reach the network when the run's config says
+    ``model.oracle_masks`` (``--oracle-masks`` or ``--set model.oracle_masks=true``)."""
     from sphpose_cli.data.bop import BopDataset
     from sphpose_cli.data.loader import PoseDataset, split_frames
     from sphpose_cli.engine.checkpoint import check_compatible, dataset_signature
@@ -323,7 +333,7 @@ def infer_split(run: LoadedRun, data: Path, split: str, out_csv: Path, progress:
     dataset = PoseDataset(ds, [split], run.meta, run.cfg, train=False, frames=frames)
     use_depth = bool(getattr(run.cfg.model, "use_depth", True))
     preds = predict_frames(run.model, dataset, run.device, oracle_masks=bool(run.cfg.model.oracle_masks),
-                           use_depth=use_depth, progress=progress)
+                           use_depth=use_depth, progress=progress, jobs=jobs)
     rows = write_predictions_csv(out_csv, preds)
     return {"frames": len(preds), "rows": rows, "mean_s": float(np.mean([p.seconds for p in preds]))}
 
@@ -346,7 +356,7 @@ class InferResult:
 def run_infer(run_dir: str | Path, out: str | Path, rgb: str | Path | None = None, K: str | np.ndarray | None = None,
               depth: str | Path | None = None, depth_scale_mm: float = 1.0, data: str | Path | None = None,
               split: str = "test", oracle_masks: bool = False, device: str = "cpu",
-              overrides: Sequence[str] = (), progress: Progress | None = None) -> InferResult:
+              overrides: Sequence[str] = (), progress: Progress | None = None, jobs: int = 1) -> InferResult:
     """``sphpose infer``: one frame (``rgb`` + ``K`` [+ ``depth``]) → ``out/{poses.json, overlay.png}``,
     or a split of ``data`` → the BOP CSV ``out``.
 
@@ -354,6 +364,7 @@ def run_infer(run_dir: str | Path, out: str | Path, rgb: str | Path | None = Non
         K: "fx,fy,cx,cy" or (3, 3) pixels. depth_scale_mm: mm per raw unit of the depth PNG.
         oracle_masks: use the GT masks (split mode); the same as ``--set model.oracle_masks=true``.
         overrides: inference-time ``key=value`` (``config.INFERENCE_KEYS``).
+        jobs: split mode on the CPU: frames predicted in this many processes (≥ 1).
     Raises:
         SphposeError / InputError: any bad input, before the run is loaded or anything is written.
     """
@@ -364,12 +375,14 @@ def run_infer(run_dir: str | Path, out: str | Path, rgb: str | Path | None = Non
     if rgb is not None and K is None:
         raise SphposeError("--rgb needs --K fx,fy,cx,cy (the camera intrinsics of that image, pixels)")
     check_depth_scale(depth_scale_mm)  # refused even without --depth: a bad value is a bad command
+    if not isinstance(jobs, int) or jobs < 1:
+        raise SphposeError(f"--jobs must be an integer >= 1, got {jobs!r}")
     overrides = [*overrides, *(["model.oracle_masks=true"] if oracle_masks else [])]
     if rgb is None:
         check_output_file(out)
         loaded = load_run(run_dir, device=device, overrides=overrides)
         with removed_on_error(Path(out).parent):  # a folder made for the CSV goes when writing fails
-            res = infer_split(loaded, Path(data), split, Path(out), progress=progress)
+            res = infer_split(loaded, Path(data), split, Path(out), progress=progress, jobs=jobs)
         return InferResult("split", Path(out), frames=res["frames"], rows=res["rows"], mean_s=res["mean_s"])
     Kmat = parse_K(K) if isinstance(K, str) else np.asarray(K, np.float64)
     check_output_dir(out)

@@ -93,3 +93,16 @@ def predicted_masks(logits: torch.Tensor, min_px: int, depth_m: np.ndarray | Non
     per_img = [[(c, depth_consistent_mask(mk, depth_m[b], band_m[c], min_px), s) for c, mk, s in lst]
                for b, lst in enumerate(per_img)]
     return [[(c, mk, s) for c, mk, s in lst if mk.any()] for lst in per_img]
+
+
+def foreground(logits: torch.Tensor, objs: list[dict]) -> np.ndarray:
+    """(B, H, W) bool: the pixels the segmentation labels as any object (argmax not the
+    background), with the masks of the detections ``objs`` (dicts: b, mask (H, W) bool) added.
+
+    Args:
+        logits: (B, C, H, W) the segmentation's logits at the image's size (class 0: background).
+    """
+    fg = (logits.argmax(1) != 0).cpu().numpy()
+    for o in objs:
+        fg[o["b"]] |= np.asarray(o["mask"], bool)
+    return fg

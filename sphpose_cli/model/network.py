@@ -52,6 +52,7 @@ from sphpose_cli.model.graph.anchor_frame import ANCHOR_CHANNELS, anchor_misfit,
 from sphpose_cli.model.heads import BaselineHead, GlobalContext, baseline_pose
 from sphpose_cli.model.hypotheses import hypothesis_rotations
 from sphpose_cli.model.instances import CropClassifier, as_bool_mask, image_objects
+from sphpose_cli.model.masks import foreground
 from sphpose_cli.model.meta import DatasetMeta
 from sphpose_cli.model.poses import final_pose
 from sphpose_cli.model.seg_loss import seg_loss
@@ -356,9 +357,12 @@ class PoseNet(nn.Module):
         K_np = K.detach().cpu().double().numpy()
         colour = "R_hyp" in out and m.hypothesis_twins and m.hypothesis_colour > 0 and self.meta.model_colours
         rgb_np = rgb.detach().cpu().permute(0, 2, 3, 1).numpy() if colour else None
+        fg = foreground(seg_out["logits"], objs) if not use_d and m.rgb_translation == "silhouette" else None
         for i, o in enumerate(objs):
             ci, obj = o["cls"] - 1, self.meta.obj_of(o["cls"])
             extra = dict(rgb=rgb_np[o["b"]], model_rgb=self.meta.model_colours[obj]) if colour else {}
+            if fg is not None:
+                extra["fg"] = fg[o["b"]]
             o["R"], o["t"] = final_pose(out, i, o["mask"], K_np[o["b"]], None if depth_np is None else depth_np[o["b"]],
                                         self.kp_model[ci].cpu().double().numpy(), float(self.diam[ci]),
                                         self.meta.model_points[obj], cfg, **extra, model_nrm=self.meta.normals(obj),
@@ -368,13 +372,9 @@ class PoseNet(nn.Module):
         for i, o in enumerate(objs):
             timing = {"segmentation": t_seg, **{k: v / n for k, v in times.items()}}
             results[o["b"]].append(Detection(obj_id=self.meta.obj_of(o["cls"]), score=float(o["score"]),
-                                             R_m2c=o["R"], t_m2c=o["t"], R_coarse=_np(out["R_coarse"][i]),
+                                             R_m2c=o["R"], t_m2c=o["t"], R_coarse=out["R_coarse"][i].detach().cpu().double().numpy(),
                                              mask=o["mask"], timings=timing))
         return results
-
-
-def _np(x: torch.Tensor) -> np.ndarray:
-    return x.detach().cpu().double().numpy()
 
 
 def _first(out: dict, n: int, per_object_taps: bool) -> dict:

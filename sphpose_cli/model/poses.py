@@ -5,7 +5,8 @@ translation re-centred on or fitted to the depth, ``model.t_align``] → [ICP, o
 ``graph.icp_visible``], or
 the direct pose of the parameter / baseline heads, and the ``model.refine=false`` variant; then,
 with ``model.hypotheses > 1`` and depth, the verification of rotation hypotheses
-(``model/hypotheses.py``). The stage's outputs ``out`` are :meth:`PoseNet._objects`'s (leading N);
+(``model/hypotheses.py``); without depth, with ``model.rgb_translation=silhouette``, the translation
+refitted to the mask (``model/silhouette.py``). The stage's outputs ``out`` are :meth:`PoseNet._objects`'s (leading N);
 numpy, float64, metres.
 """
 
@@ -21,6 +22,7 @@ from sphpose_cli.model.graph import fit_pose, fit_pose_rgb, icp, params_to_pose,
 from sphpose_cli.model.graph.fitting import icp_radii
 from sphpose_cli.model.hypotheses import verified_pose
 from sphpose_cli.model.meta import visible_surface
+from sphpose_cli.model.silhouette import silhouette_translation
 
 
 def _np(x: torch.Tensor) -> np.ndarray:
@@ -30,7 +32,8 @@ def _np(x: torch.Tensor) -> np.ndarray:
 def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.ndarray | None,
                kp_model: np.ndarray, diam_m: float, model_pts: np.ndarray, cfg,
                rgb: np.ndarray | None = None, model_rgb: np.ndarray | None = None,
-               twins: np.ndarray | None = None, model_nrm: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+               twins: np.ndarray | None = None, model_nrm: np.ndarray | None = None,
+               fg: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(R_m2c (3, 3), t_m2c (3,) metres) of object ``i`` of ``out``.
 
     Args:
@@ -42,6 +45,7 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
             points' albedo — the verification's colour term (``model.hypothesis_colour``).
         twins: (S, 3, 3) the model's geometric twins (``model.hypothesis_twins``).
         model_nrm: (M, 3) the model points' outward normals (ICP with ``graph.icp_visible``).
+        fg: (H, W) bool, the image's segmented foreground (``model.rgb_translation=silhouette``).
 
     ``model.refine=false``: the coarse rotation with the baseline head's translation when the
     network has one (trained with refine off); a network trained with refinement and
@@ -54,6 +58,8 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
     the pose above is kept).
     """
     R, t = pipeline_pose(out, i, mask, K, depth_m, kp_model, diam_m, model_pts, cfg, model_nrm)
+    if depth_m is None and cfg.model.rgb_translation == "silhouette":
+        t = silhouette_translation(mask, K, model_pts, R, t, fg=fg)[0]
     if "R_hyp" in out and depth_m is not None:
         obs, rc = depth_to_points(depth_m, K, mask)
         if len(obs) >= 10:

@@ -127,6 +127,15 @@ def test_train_then_infer_split(trained, toy_data, tmp_path):
     for p in preds:  # one time per image, shared by its rows
         times.setdefault(p.im_id, p.time_s)
         assert p.time_s == times[p.im_id] and p.time_s > 0
+    # --jobs 2: the frames in two worker processes, the same rows in the same order
+    r = runner.invoke(app, ["infer", "--run", str(trained), "--data", str(toy_data), "--out", str(tmp_path / "j2.csv"),
+                            "--oracle-masks", "--jobs", "2"])
+    assert r.exit_code == 0, r.output
+    par = read_bop_csv(tmp_path / "j2.csv")
+    assert [(p.scene_id, p.im_id, p.obj_id) for p in par] == [(p.scene_id, p.im_id, p.obj_id) for p in preds]
+    for p, q in zip(preds, par):
+        np.testing.assert_allclose(q.R_m2c, p.R_m2c, atol=1e-5)
+        np.testing.assert_allclose(q.t_m2c, p.t_m2c, atol=1e-5)
 
 
 def test_infer_split_writes_what_the_network_returns(trained, toy_data, tmp_path, scripted):
@@ -179,6 +188,7 @@ def test_bad_inputs_one_line(trained, toy_data, tmp_path):
     assert "16-bit" in _err(runner.invoke(app, base + ["--rgb", str(rgb), "--K", "60,60,32,24", "--depth", str(d8)]))
     assert "--K must be" in _err(runner.invoke(app, base + ["--rgb", str(rgb), "--K", "60,60"]))
     assert "either --rgb" in _err(runner.invoke(app, base))
+    assert "--jobs must be" in _err(runner.invoke(app, base + ["--data", str(toy_data), "--jobs", "0"]))
     assert "config.json is missing" in _err(runner.invoke(app, ["infer", "--run", str(tmp_path), "--data",
                                                                 str(toy_data), "--out", "x.csv"]))
     (tmp_path / "config.json").write_text("{}")

@@ -35,7 +35,8 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: 505e8b049414, small f04bd4dc4f02. Before train.object_lr_scale (session 15): mini 4267255a5bae, small
 #: be96fb6fd22d, paper d5d1bc0c3fd8. Before data.crop_shift / crop_scale (session 16): mini 08c2e19f6237,
 #: small 62be7845cf00, paper 24b9eb0ea840; before the mini profile's 5 % crop jitter: mini 38f3dfd29c71.
-HASHES = {"mini": "6fb4299264b2", "small": "f044fcbb7dce", "paper": "3efb088df36e"}
+#: Before model.rgb_translation (session 17): mini 6fb4299264b2, small f044fcbb7dce, paper 3efb088df36e.
+HASHES = {"mini": "be02e78359f8", "small": "16705d195330", "paper": "b1ea7d0f5f0a"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
@@ -47,8 +48,9 @@ HASHES = {"mini": "6fb4299264b2", "small": "f044fcbb7dce", "paper": "3efb088df36
 #: before session 11's ICP, alignment and readout keys: mini bbdb51697ead, small b8c933049340, paper fcc812d7c56c;
 #: before model.hypothesis_flips: mini 89907e0d6f4e, small 07e2691a5b2f, paper ba775b7a59c6;
 #: before train.object_lr_scale: mini 7c79cc32b961, small 0ad56cd6b2c3, paper d5d1bc0c3fd8;
-#: before data.crop_shift / crop_scale: mini 042ca9861bf2, small eeadbdb3645a, paper 24b9eb0ea840)
-OLD_HASHES = {"mini": "56b6481754f8", "small": "4912cb6a6d74", "paper": "3efb088df36e"}
+#: before data.crop_shift / crop_scale: mini 042ca9861bf2, small eeadbdb3645a, paper 24b9eb0ea840;
+#: before model.rgb_translation: mini 56b6481754f8, small 4912cb6a6d74, paper 3efb088df36e)
+OLD_HASHES = {"mini": "950f54ad7fb8", "small": "f96443ae50e3", "paper": "b1ea7d0f5f0a"}
 
 
 #: the CPU profiles' training recipe (issue #13): zoom-in crops of the image through an object CNN,
@@ -68,7 +70,9 @@ MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 100
                # the verification's half-turned candidates and free space (session 13; inference keys)
                "model.hypothesis_flips": 3, "model.hypothesis_free_space": 1.0,
                # the zoom-in crops' boxes jittered in training (session 16)
-               "data.crop_shift": 0.05, "data.crop_scale": 0.05}
+               "data.crop_shift": 0.05, "data.crop_scale": 0.05,
+               # without depth, the translation refitted to the mask (session 17; inference key)
+               "model.rgb_translation": "silhouette"}
 SMALL_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 2000, "train.object_seg_frames": 8,
                 "train.epochs": 13,
                 "train.lr": 0.004, "train.seg_frames": 8, "train.val_every": 0,
@@ -107,7 +111,9 @@ NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.h
               # the epochs' learning rate of the object phase's branches (session 15; 1 = as the rest)
               "train.object_lr_scale": 1.0,
               # the zoom-in crops' boxes moved and resized in training (session 16; off by default)
-              "data.crop_shift": 0.0, "data.crop_scale": 0.0}
+              "data.crop_shift": 0.0, "data.crop_scale": 0.0,
+              # the RGB-only translation refitted to the mask (session 17; inference key, off by default)
+              "model.rgb_translation": "none"}
 #: deliberate changes of the CPU profiles since the golden (issue #13: the training recipe that
 #: learns poses in the demo's budget; docs/network.md, "What our own choices bought")
 PROFILE_CHANGES = {"mini": MINI_RECIPE, "small": SMALL_RECIPE, "paper": {}}

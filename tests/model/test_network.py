@@ -26,7 +26,7 @@ VARIANTS = {
     "zoom": ["model.crop_input=image", "model.zoom_size=16", "model.zoom_widths=4,4,8"],
     "anchored": ["model.kp_anchor=true", "sphere.norm=true"],
     "zoom_plane_anchored": ["model.crop_input=image", "model.zoom_size=16", "model.zoom_widths=4,4,8",
-                            "model.kp_anchor=true", "model.use_depth=false"],
+                            "model.kp_anchor=true", "model.use_depth=false", "model.rgb_translation=silhouette"],
 }
 
 

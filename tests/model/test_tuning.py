@@ -81,7 +81,8 @@ def test_kp_relative_votes_are_centre_plus_the_raw_output(tiny):
 def _gt_pose_through_fit(tiny, extra):
     """Feed exact keypoint offsets through voting + fitting; return the worst pose error."""
     torch.manual_seed(0)
-    net = build_model(tiny.config(*extra, "model.t_align=none"), tiny.meta()).eval()   # the fit alone
+    net = build_model(tiny.config(*extra, "model.t_align=none", "model.rgb_translation=none"),
+                      tiny.meta()).eval()                                          # the fit alone
     batch = tiny.batch(seed=3)
     objs = [dict(b=b, cls=int(i["cls"]), obj_id=int(i["obj_id"]), mask=as_bool_mask(i["mask"]), R=i["R_m2c"],
                  t=i["t_m2c"]) for b, lst in enumerate(batch["instances"]) for i in lst]

@@ -11,6 +11,8 @@
 
 from __future__ import annotations
 
+import functools
+
 from itertools import combinations
 
 import numpy as np
@@ -139,8 +141,10 @@ def project_keypoints(kp_cam: np.ndarray, K: np.ndarray) -> np.ndarray:
     return project(np.asarray(kp_cam, np.float64), np.asarray(K, np.float64))
 
 
+@functools.lru_cache(maxsize=1)
 def open3d_available() -> bool:
-    """True when ``import open3d`` works."""
+    """True when ``import open3d`` works (asked once: a failed import is retried on every call
+    otherwise, 0.3 ms each, thousands of times in a verified pass)."""
     try:
         import open3d  # noqa: F401
     except Exception:

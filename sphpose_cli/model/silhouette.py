@@ -1,0 +1,142 @@
+"""The translation fitted to the mask without depth (``model.rgb_translation=silhouette``; ours, issue #13).
+
+On the RGB-only path the depth of an object comes from its apparent size: the size prior
+``fx · diameter / box side`` and the baseline head's learned correction, which learns slowly and
+is thrown far off by a mask whose box is wrong. With the rotation ``R`` held, the model's
+projected silhouette under ``t`` should cover the object's mask and nothing else: this fits
+``t`` to it, searching the depth along the ray through the pose's centre (coarse to fine, on
+a log scale) and, at each depth, the image-plane shift (an exhaustive cross-correlation over
+shifts up to ``max_shift`` of the mask's box side).
+
+The score of a silhouette ``S`` against the mask ``M``, over the other pixels split into the
+segmentation's foreground ``F`` (other objects: possible occluders) and the background::
+
+    score = 2 |S ∩ M| − |S ∩ background| − occluder_weight · |S ∩ (F \\ M)| − |M|
+
+which is ``|M|`` where ``S = M`` and lower for a silhouette too large (it spills over the
+background) or too small (it leaves mask pixels uncovered); a silhouette over a neighbouring
+object costs only ``occluder_weight`` a pixel, since that object may hide this one.
+Numpy float64; metres, pixels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.ndimage import binary_closing
+from scipy.signal import fftconvolve
+
+from sphpose_cli.geometry.camera import project
+
+
+def rasterise(uv: np.ndarray, shape: tuple[int, int], origin: tuple[int, int]) -> np.ndarray:
+    """Points' pixels as a closed silhouette.
+
+    Args:
+        uv: (N, 2) pixels (column, row), image frame; shape: (h, w) of the window;
+            origin: (row, column) of the window's top-left pixel in the image.
+    Returns:
+        (h, w) bool: the pixels hit by a point, closed by a 3 × 3 square (the holes a finite
+        sample of the surface leaves).
+    """
+    h, w = shape
+    c = np.rint(uv[:, 0]).astype(np.int64) - origin[1]
+    r = np.rint(uv[:, 1]).astype(np.int64) - origin[0]
+    ok = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+    out = np.zeros((h, w), bool)
+    out[r[ok], c[ok]] = True
+    return binary_closing(out, np.ones((3, 3), bool), border_value=0) | out
+
+
+def _weights(mask: np.ndarray, fg: np.ndarray | None, occluder_weight: float) -> np.ndarray:
+    """(H, W) per-pixel gain of a silhouette pixel: +2 on the mask, −occluder_weight on the
+    other objects' foreground, −1 on the background."""
+    w = np.full(mask.shape, -1.0)
+    if fg is not None:
+        w[fg & ~mask] = -float(occluder_weight)
+    w[mask] = 2.0
+    return w
+
+
+def silhouette_score(sil: np.ndarray, weights: np.ndarray, max_shift: int) -> tuple[float, float, float]:
+    """The best score of a silhouette over image-plane shifts.
+
+    Args:
+        sil: (h, w) bool silhouette in a window; weights: (h + 2 s, w + 2 s) the pixel gains of
+            the same window padded by ``s = max_shift`` on every side (:func:`_weights`).
+    Returns:
+        (score without the constant −|M|, d_row, d_col): the silhouette moved by (d_row, d_col)
+        pixels, |d| ≤ max_shift, scores best; the shift to a fraction of a pixel (the vertex of
+        the parabola through the best integer shift and its two neighbours, per axis).
+    """
+    if not sil.any():
+        return -np.inf, 0.0, 0.0
+    corr = fftconvolve(weights, sil[::-1, ::-1].astype(np.float64), mode="valid")   # (2s+1, 2s+1)
+    i, j = divmod(int(np.argmax(corr)), corr.shape[1])
+    return float(corr[i, j]), i - max_shift + _vertex(corr[:, j], i), j - max_shift + _vertex(corr[i], j)
+
+
+def _vertex(f: np.ndarray, k: int) -> float:
+    """The offset in [−0.5, 0.5] of the maximum of the parabola through f[k − 1], f[k], f[k + 1]
+    (0 at the ends of f or where f is flat there)."""
+    if k == 0 or k == len(f) - 1:
+        return 0.0
+    a, b, c = f[k - 1], f[k], f[k + 1]
+    den = a - 2 * b + c
+    return float(np.clip(0.5 * (a - c) / den, -0.5, 0.5)) if den < 0 else 0.0
+
+
+def silhouette_translation(mask: np.ndarray, K: np.ndarray, model_pts: np.ndarray, R: np.ndarray,
+                           t: np.ndarray, fg: np.ndarray | None = None, z_range: float = 0.5,
+                           steps: int = 21, rounds: int = 3, max_shift: float = 0.3,
+                           occluder_weight: float = 0.25) -> tuple[np.ndarray, float]:
+    """``t_m2c`` fitted to the mask with ``R`` held.
+
+    Args:
+        mask: (H, W) bool, the object's mask; K: (3, 3); model_pts: (M, 3) metres, model frame
+            (surface samples); R: (3, 3) ``R_m2c``; t: (3,) metres, the start (``t_z > 0``);
+        fg: (H, W) bool, the segmentation's foreground (any object), or None (all but the mask
+            is background).
+        z_range: the depths searched are ``t_z · e^u``, ``|u| ≤ z_range``; steps: depths per round;
+        rounds: each round searches ``steps`` depths along the ray through the previous round's
+            best pose (its shift applied), over ± one of that round's steps;
+        max_shift: the largest image-plane shift searched, a fraction of the mask box's side;
+        occluder_weight: the cost of a silhouette pixel on another object (see the module).
+    Returns:
+        (t (3,) metres, score ``/ |M|`` in (−∞, 1]: 1 where the silhouette is the mask); the
+        start unchanged (score −inf) when the mask is empty or the start is behind the camera.
+    """
+    mask = np.asarray(mask, bool)
+    t = np.asarray(t, np.float64)
+    rows, cols = np.nonzero(mask)
+    if len(rows) == 0 or t[2] <= 1e-6:
+        return t.copy(), -np.inf
+    side = max(rows.max() - rows.min(), cols.max() - cols.min()) + 1
+    s = max(int(np.ceil(max_shift * side)), 1)
+    pts = np.asarray(model_pts, np.float64) @ np.asarray(R, np.float64).T
+    # the window: the mask's box grown to hold the largest silhouette searched, then padded by s
+    grow = int(np.ceil(side * np.exp(z_range))) + 2
+    r0, c0 = rows.min() - grow, cols.min() - grow
+    h, w = rows.max() - rows.min() + 1 + 2 * grow, cols.max() - cols.min() + 1 + 2 * grow
+    gains = np.zeros((h + 2 * s, w + 2 * s))       # beyond the image: unknown, neutral
+    img = _weights(mask, fg, occluder_weight)
+    H, W = mask.shape
+    ra, ca = max(r0 - s, 0), max(c0 - s, 0)
+    rb, cb = min(r0 + h + s, H), min(c0 + w + s, W)
+    gains[ra - (r0 - s):rb - (r0 - s), ca - (c0 - s):cb - (c0 - s)] = img[ra:rb, ca:cb]
+    base, span, best = t.copy(), float(z_range), -np.inf
+    for _ in range(max(int(rounds), 1)):
+        us = np.linspace(-span, span, max(int(steps), 2))
+        found = None
+        for u in us:
+            tz = base * np.exp(u)               # along the ray through the round's start
+            sc, dr, dc = silhouette_score(rasterise(project(pts + tz, K), (h, w), (r0, c0)), gains, s)
+            if sc > best:
+                best, found = sc, (tz, dr, dc)
+        if found is None:                       # no depth of this round beat the last round's
+            break
+        tz, dr, dc = found
+        base = tz + np.array([dc * tz[2] / K[0, 0], dr * tz[2] / K[1, 1], 0.0])
+        span = us[1] - us[0]
+    if not np.isfinite(best):
+        return t.copy(), -np.inf
+    return base, (best - mask.sum()) / mask.sum()

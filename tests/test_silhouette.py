@@ -1,0 +1,77 @@
+"""The RGB-only translation fitted to the mask (model/silhouette.py): known poses recovered from
+their own silhouettes, the score's value by hand, occluders."""
+
+import numpy as np
+import pytest
+
+from sphpose_cli.geometry.camera import project
+from sphpose_cli.geometry.rotations import random_rotations
+from sphpose_cli.model.silhouette import rasterise, silhouette_score, silhouette_translation
+
+K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
+
+
+def box_points(n=6000, size=(0.10, 0.06, 0.04), seed=0):
+    """(n, 3) metres: uniform samples of a box's surface (area-weighted faces)."""
+    rng = np.random.default_rng(seed)
+    sx, sy, sz = size
+    areas = np.array([sy * sz, sy * sz, sx * sz, sx * sz, sx * sy, sx * sy])
+    face = rng.choice(6, n, p=areas / areas.sum())
+    p = (rng.random((n, 3)) - 0.5) * np.array(size)
+    axis, sign = face // 2, np.where(face % 2 == 0, -0.5, 0.5)
+    p[np.arange(n), axis] = sign * np.array(size)[axis]
+    return p
+
+
+def mask_of(pts, R, t, shape=(240, 320)):
+    return rasterise(project(pts @ R.T + t, K), shape, (0, 0))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_recovers_depth_and_shift_from_own_silhouette(seed):
+    rng = np.random.default_rng(seed)
+    pts = box_points(seed=seed)
+    R = random_rotations(1, rng)[0]
+    t = np.array([0.03, -0.02, 0.6])
+    mask = mask_of(pts, R, t)
+    start = t * np.array([1.0, 1.0, 1.3]) + np.array([0.01, 0.008, 0.0])   # 18 cm too far, ~6 px off
+    fit, score = silhouette_translation(mask, K, pts, R, start)
+    assert np.linalg.norm(fit - t) < 0.006                                  # 1 % of the depth
+    assert score > 0.9
+    off, _ = silhouette_translation(mask, K, pts, R, start, rounds=1, steps=2)   # z at the range's ends only
+    assert np.linalg.norm(off - t) > np.linalg.norm(fit - t)
+
+
+def test_score_by_hand():
+    """A 2 × 2 silhouette, gains padded by one pixel (4 × 4): mask pixels +2, an occluder pixel
+    −0.25, background −1; of the 3 × 3 shifts the one up and left covers 2 + 2 + 2 − 0.25."""
+    sil = np.ones((2, 2), bool)
+    gains = -np.ones((4, 4))
+    gains[:2, :2] = [[2.0, 2.0], [2.0, -0.25]]
+    sc, dr, dc = silhouette_score(sil, gains, 1)
+    assert (sc, dr, dc) == (pytest.approx(5.75), -1, -1)
+    gains[1, 1] = 2.0                                            # now the mask is the 2 × 2 block
+    assert silhouette_score(sil, gains, 1) == (pytest.approx(8.0), -1, -1)
+
+
+def test_occluder_costs_less_than_background():
+    """Half the object hidden by a neighbour: the fit keeps the true depth instead of shrinking
+    the silhouette onto the visible half, because the neighbour's pixels cost little."""
+    pts = box_points()
+    R, t = np.eye(3), np.array([0.0, 0.0, 0.5])
+    full = mask_of(pts, R, t)
+    cols = np.nonzero(full.any(0))[0]
+    occ = np.zeros_like(full)
+    occ[:, (cols.min() + cols.max()) // 2:] = True          # the right half is another object
+    mask = full & ~occ
+    fg = mask | occ
+    with_fg, _ = silhouette_translation(mask, K, pts, R, t * np.array([1, 1, 1.2]), fg=fg)
+    without, _ = silhouette_translation(mask, K, pts, R, t * np.array([1, 1, 1.2]), fg=None)
+    assert abs(with_fg[2] - t[2]) < 0.015
+    assert abs(without[2] - t[2]) > abs(with_fg[2] - t[2])
+
+
+def test_empty_mask_keeps_start():
+    t = np.array([0.0, 0.0, 0.5])
+    out, score = silhouette_translation(np.zeros((240, 320), bool), K, box_points(), np.eye(3), t)
+    assert np.array_equal(out, t) and score == -np.inf
