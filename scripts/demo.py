@@ -172,9 +172,11 @@ def steps():
             "--out", frame_dir])
         shutil.copyfile(frame_dir / "overlay.png", out)
 
+    # the ICP-only pass is small's only: the demo's 15 minutes keep the verified pass, which includes ICP
+    # (`sphpose infer ... --set model.icp=true` gives that row; session 17)
+    with_icp = [("the same with ICP refinement (--set model.icp=true)", icp)] if PROFILE == "small" else []
     return [(f"render the {PROFILE} synthetic dataset", prepare), (f"train the {PROFILE} profile", train),
-            ("infer the test split", infer), ("score it (YCB-Video table)", evaluate),
-            ("the same with ICP refinement (--set model.icp=true)", icp),
+            ("infer the test split", infer), ("score it (YCB-Video table)", evaluate), *with_icp,
             (f"the same with {HYPOTHESES} rotation hypotheses verified by depth (colour among twins)", verified),
             ("draw one overlay", overlay)]
 
@@ -197,7 +199,7 @@ def main() -> int:
     md = RES / "table_ycb.md"
     print()
     print(md.read_text() if md.is_file() else (RES / "table_ycb.csv").read_text())
-    icp_all = _all_row(ICP / "table_ycb.csv")
+    icp_all = _all_row(ICP / "table_ycb.csv") if PROFILE == "small" else None
     if icp_all:
         print(f"with ICP (--set model.icp=true): ALL ADD-S AUC {float(icp_all[0]):.1f}, "
               f"ADD(-S) AUC {float(icp_all[1]):.1f} "

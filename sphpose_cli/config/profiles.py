@@ -61,10 +61,11 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         # the object CNN also names the object of each segmentation component (issue #13, session 9)
         # verified (--set model.hypotheses=K): the 3 best candidates' half turns are candidates too,
         # and a pose that would hide depth seen behind it is marked down (session 13)
-        # without depth (model.use_depth=false) the translation is refitted to the mask (session 17)
+        # without depth (model.use_depth=false) the translation is refitted to the mask; verified, the
+        # candidates are fitted on 300 depth points, the chosen one on all (session 17)
         "model": dict(crop_size=16, chamfer_points=200, loss_points=200, sampler="stratified",
                       global_feature=32, mask_depth_band=1.0, crop_classify=True, hypothesis_flips=3,
-                      hypothesis_free_space=1.0, rgb_translation="silhouette"),
+                      hypothesis_free_space=1.0, rgb_translation="silhouette", hypothesis_fit_points=300),
         "train": dict(epochs=7, lr=4e-3, warmup_steps=20, val_every=7, object_steps=1000, object_seg_frames=4),
         # L = 6 with SO3Norm and a one-cycle schedule (issue #13: 0.45 -> 0.9 NR/R at L = 4 without)
         "mnist": dict(lmax=6, sphere_epochs=30, flat_epochs=5, n_train=500, n_test=200, s2_channels=8,

@@ -35,8 +35,7 @@ class ModelConfig(Section):
     kp_clamp: offsets are predicted in object diameters, targets clamped to ±kp_clamp. kp_relative:
         the head predicts each keypoint relative to the vertices' centroid (the vertex's own offset
         subtracted analytically; votes and loss unchanged); off: it predicts keypoint − vertex.
-    global_feature: width of a PointNet-style object descriptor (max-pooled MLP of the level-0
-        vertex features and coordinates) appended to every vertex's input (ours; 0 = off).
+    global_feature: width of a PointNet-style descriptor (max-pooled MLP of the level-0 vertices) per vertex (0 = off).
     t_from_centre: with depth, t puts the model's centre keypoint on the voted centre; off: the fit's t.
     t_align: with depth at inference, the fit's translation re-centred on the masked depth under its
         rotation (ours; ``poses.centroid_translation``): ``none`` | ``centroid`` (3 axes) | ``ray`` (along
@@ -49,11 +48,9 @@ class ModelConfig(Section):
     chamfer_points: camera-facing GT points per instance for the Chamfer loss; loss_points: model
         points per object for the parameter (ADD-style) loss.
     min_mask_px: predicted masks with fewer pixels are not detections.
-    max_train_instances: at most this many instances per batch enter the per-object losses
-        (a seeded random subset; 0 = all). max_graph_instances: of those, the graph stage (and
-        its Chamfer and keypoint losses) trains on the first this many only (0 = all; ours, issue
-        #13): the rotation head learns from many cheap crops per step, the costlier graph from a
-        few.
+    max_train_instances: at most this many instances per batch enter the per-object losses (a
+        seeded random subset; 0 = all). max_graph_instances: of those, the graph stage (and its
+        losses) trains on the first this many only (0 = all; ours): many cheap crops, a few graphs.
     sampler: ``poisson`` (scipy Poisson-disc, the paper's) | ``stratified`` (vectorised
         jittered-grid stand-in, ~100× faster; ``model/graph/sampling.py``).
     hypotheses: K ≥ 1 rotation hypotheses verified by depth at inference (ours, issue #13;
@@ -66,7 +63,8 @@ class ModelConfig(Section):
         fraction of its posed model points that would hide depth observed more than
         ``hypothesis_inlier_m`` behind them (``model/hypotheses.py``); 0 = fitness alone.
     hypothesis_visible: a candidate's depth fitness counts only its camera-facing model points.
-    hypothesis_flips: the n best candidates' half turns about the model axes are fitted too (0 = off).
+    hypothesis_flips: the n best candidates' half turns about the model axes are fitted too (0 = off);
+        hypothesis_fit_points: candidates are fitted on at most this many depth points (0 = all).
     hypothesis_twins: also verify each candidate's geometric twins, the turns about the model's
         box axes that map its surface onto itself (a box's flips; ``model/colour.py``).
     hypothesis_colour: weight (≥ 0) of the colour term that picks among a candidate's twins: the
@@ -144,6 +142,7 @@ class ModelConfig(Section):
     hypothesis_twins: bool = False
     hypothesis_visible: bool = False
     hypothesis_flips: int = 0
+    hypothesis_fit_points: int = 0
     crop_input: str = "features"
     zoom_size: int = 64
     zoom_widths: tuple[int, int, int] = (16, 48, 64)
@@ -169,7 +168,8 @@ class ModelConfig(Section):
             check.flag(k(name), getattr(self, name))
         check.at_least(k("crop_size"), self.crop_size, 4)
         check.at_least(k("hypotheses"), self.hypotheses, 1)
-        for name in ("global_feature", "min_mask_px", "max_train_instances", "max_graph_instances", "hypothesis_flips"):
+        for name in ("global_feature", "min_mask_px", "max_train_instances", "max_graph_instances", "hypothesis_flips",
+                     "hypothesis_fit_points"):
             check.at_least(k(name), getattr(self, name), 0)
         for name in ("chamfer_points", "loss_points"):
             check.positive(k(name), getattr(self, name), integer=True)

@@ -173,7 +173,9 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
         base: the pipeline's (R_m2c (3, 3), t_m2c (3,)), candidate 0, kept as it is.
         R_hyp: (k, 3, 3) hypothesis rotations, camera frame. Candidate ``m + 1``: ``R_hyp[m]``
             with ``t`` putting the model centre ``centre_m`` (3,) where the base pose puts it,
-            then ``fit(obs, model_pts, R, t)`` (ICP against the depth, ``model/poses.py``).
+            then ``fit(obs, model_pts, R, t)`` (ICP against the depth, ``model/poses.py``) on at
+            most ``model.hypothesis_fit_points`` of the points (:func:`fit_points`; the chosen
+            candidate, unless the base, is then refitted on all).
         obs: (N, 3) observed masked depth points, metres, camera frame.
         model_pts: (M, 3) model surface points, metres, model frame.
         view: ``(depth_m (H, W) metres, K (3, 3))`` of the image, for the free-space term.
@@ -203,11 +205,12 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
         can tell apart: measured, it then overrode the small fitness gap a mug's handle makes.
     """
     R0, t0 = base
+    m = cfg.model
     centre_cam = R0 @ centre_m + t0
+    obs_fit = fit_points(obs, int(m.hypothesis_fit_points))
     cands = [(np.asarray(R0, np.float64), np.asarray(t0, np.float64))]
     for R in np.asarray(R_hyp, np.float64):
-        cands.append(fit(obs, model_pts, R, centre_cam - R @ centre_m))
-    m = cfg.model
+        cands.append(fit(obs_fit, model_pts, R, centre_cam - R @ centre_m))
     tree = cKDTree(np.asarray(model_pts, np.float64))
     w_free = float(m.hypothesis_free_space) if view is not None else 0.0
 
@@ -226,7 +229,7 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
 
     score_new()
     if m.hypothesis_flips > 0:
-        cands += flipped_candidates(cands, geo, obs, model_pts, centre_m, fit, int(m.hypothesis_flips), twins)
+        cands += flipped_candidates(cands, geo, obs_fit, model_pts, centre_m, fit, int(m.hypothesis_flips), twins)
     group = list(range(len(cands)))                 # twins join the group of the pose they turn
     if m.hypothesis_twins and twins is not None and len(twins):
         for g, (R0_, t0_) in enumerate(list(cands)):      # the same surface: no fit until chosen
@@ -245,5 +248,15 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
     chosen = {g: max(js, key=lambda j: (within[j], -keys[j][1], -j)) for g, js in members.items()}
     g_best = max(members, key=lambda g: (max(geo[j] for j in members[g]), -keys[chosen[g]][1], -g))
     best = chosen[g_best]
-    R, t = cands[best] if best == g_best else fit(obs, model_pts, *cands[best])   # a twin: fitted now
+    # a twin is fitted now; a candidate fitted on a subsample, refitted on every point
+    refit = best != g_best or (best > 0 and len(obs_fit) < len(obs))
+    R, t = fit(obs, model_pts, *cands[best]) if refit else cands[best]
     return np.asarray(R, np.float64), np.asarray(t, np.float64), best
+
+
+def fit_points(obs: np.ndarray, n: int) -> np.ndarray:
+    """At most ``n`` of the (N, 3) observed points, evenly spaced in their (raster) order, for the
+    candidates' fits (``model.hypothesis_fit_points``; 0 or N ≤ n: all of them)."""
+    if n <= 0 or len(obs) <= n:
+        return obs
+    return obs[np.linspace(0, len(obs) - 1, n).round().astype(np.int64)]

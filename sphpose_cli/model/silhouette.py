@@ -87,7 +87,7 @@ def _vertex(f: np.ndarray, k: int) -> float:
 
 def silhouette_translation(mask: np.ndarray, K: np.ndarray, model_pts: np.ndarray, R: np.ndarray,
                            t: np.ndarray, fg: np.ndarray | None = None, z_range: float = 0.5,
-                           steps: int = 21, rounds: int = 3, max_shift: float = 0.3,
+                           steps: int = 11, rounds: int = 3, max_shift: float = 0.3,
                            occluder_weight: float = 0.25) -> tuple[np.ndarray, float]:
     """``t_m2c`` fitted to the mask with ``R`` held.
 
@@ -113,23 +113,29 @@ def silhouette_translation(mask: np.ndarray, K: np.ndarray, model_pts: np.ndarra
     side = max(rows.max() - rows.min(), cols.max() - cols.min()) + 1
     s = max(int(np.ceil(max_shift * side)), 1)
     pts = np.asarray(model_pts, np.float64) @ np.asarray(R, np.float64).T
-    # the window: the mask's box grown to hold the largest silhouette searched, then padded by s
-    grow = int(np.ceil(side * np.exp(z_range))) + 2
-    r0, c0 = rows.min() - grow, cols.min() - grow
-    h, w = rows.max() - rows.min() + 1 + 2 * grow, cols.max() - cols.min() + 1 + 2 * grow
-    gains = np.zeros((h + 2 * s, w + 2 * s))       # beyond the image: unknown, neutral
-    img = _weights(mask, fg, occluder_weight)
     H, W = mask.shape
-    ra, ca = max(r0 - s, 0), max(c0 - s, 0)
-    rb, cb = min(r0 + h + s, H), min(c0 + w + s, W)
-    gains[ra - (r0 - s):rb - (r0 - s), ca - (c0 - s):cb - (c0 - s)] = img[ra:rb, ca:cb]
+    pad = s + 1 + max(H, W)      # the gains padded: beyond the image unknown (0); a silhouette beyond the pad is cut
+    gains = np.zeros((H + 2 * pad, W + 2 * pad))
+    gains[pad:pad + H, pad:pad + W] = _weights(mask, fg, occluder_weight)
+
+    def score(tz: np.ndarray) -> tuple[float, float, float]:
+        """The silhouette of ``(R, tz)`` on its own box (one pixel of margin) against the gains there."""
+        uv = np.rint(project(pts + tz, K)) + pad
+        keep = ((uv >= s + 1) & (uv < np.array([W, H]) + 2 * pad - s - 1)).all(1)
+        if not keep.any():
+            return -np.inf, 0.0, 0.0
+        uv = uv[keep]
+        (c0, r0), (c1, r1) = uv.min(0).astype(np.int64) - 1, uv.max(0).astype(np.int64) + 1
+        sil = rasterise(uv, (r1 - r0 + 1, c1 - c0 + 1), (r0, c0))
+        return silhouette_score(sil, gains[r0 - s:r1 + s + 1, c0 - s:c1 + s + 1], s)
+
     base, span, best = t.copy(), float(z_range), -np.inf
     for _ in range(max(int(rounds), 1)):
         us = np.linspace(-span, span, max(int(steps), 2))
         found = None
         for u in us:
             tz = base * np.exp(u)               # along the ray through the round's start
-            sc, dr, dc = silhouette_score(rasterise(project(pts + tz, K), (h, w), (r0, c0)), gains, s)
+            sc, dr, dc = score(tz)
             if sc > best:
                 best, found = sc, (tz, dr, dc)
         if found is None:                       # no depth of this round beat the last round's

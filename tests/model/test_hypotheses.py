@@ -14,8 +14,8 @@ from scipy.spatial.transform import Rotation
 import sphpose_cli.model.network as network
 from sphpose_cli.config import load_config, with_inference_overrides
 from sphpose_cli.geometry.rotations import angle_between, is_rotation
-from sphpose_cli.model.hypotheses import (HALF_TURNS, depth_fitness, flipped_candidates, free_space_violation,
-                                          nms_cells, nms_radius, verified_pose)
+from sphpose_cli.model.hypotheses import (HALF_TURNS, depth_fitness, fit_points, flipped_candidates,
+                                          free_space_violation, nms_cells, nms_radius, verified_pose)
 from sphpose_cli.model.network import build_model
 from sphpose_cli.model.poses import icp_to_depth, pipeline_pose
 from sphpose_cli.geometry.torch_rotations import geodesic_angle
@@ -69,6 +69,27 @@ def test_depth_picks_the_hypothesis_that_explains_it_over_a_flipped_pipeline_pos
     R, t, j = verified_pose(base, np.stack([flip, off]), obs, model, centre, cfg,
                             lambda o, p, R0, t0: icp_to_depth(o, p, R0, t0, cfg.graph))
     assert j == 2 and angle_between(R, R_true) < angle_between(off, R_true) < angle_between(flip, R_true)
+
+
+def test_candidates_fit_on_a_subsample_and_the_chosen_one_on_every_point():
+    """``model.hypothesis_fit_points=n``: every candidate's fit sees n evenly spaced points, the
+    chosen candidate (not the base) is refitted once on all of them; the base is never refitted."""
+    model, R_true, t_true, obs, flip = _scene()
+    assert fit_points(obs, 0) is obs and fit_points(obs, len(obs)) is obs
+    sub = fit_points(obs, 100)
+    assert len(sub) == 100 and np.array_equal(sub[0], obs[0]) and np.array_equal(sub[-1], obs[-1])
+    seen = []
+
+    def record(o, p, R, t):
+        seen.append(len(o))
+        return R, t
+
+    cfg = load_config("mini", overrides=[*PLAIN, "model.hypothesis_fit_points=100", "model.hypothesis_twins=false"])
+    R, t, j = verified_pose((flip, t_true), np.stack([flip, R_true]), obs, model, np.zeros(3), cfg, record)
+    assert j == 2 and np.array_equal(R, R_true) and seen == [100, 100, len(obs)]
+    seen.clear()
+    R, t, j = verified_pose((R_true, t_true), np.stack([flip]), obs, model, np.zeros(3), cfg, record)
+    assert j == 0 and seen == [100]                                      # the base wins: no refit
 
 
 def test_free_space_violation_counts_points_hiding_seen_depth():
