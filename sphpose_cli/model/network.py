@@ -368,11 +368,11 @@ class PoseNet(nn.Module):
                                         self.meta.model_points[obj], cfg, **extra, model_nrm=self.meta.normals(obj),
                                         twins=self.meta.twins(obj) if m.hypothesis_twins else None)
         tick("voting_fitting")
-        n = len(objs)
+        n, R_c = len(objs), out["R_coarse"].detach().cpu().double().numpy()
         for i, o in enumerate(objs):
             timing = {"segmentation": t_seg, **{k: v / n for k, v in times.items()}}
             results[o["b"]].append(Detection(obj_id=self.meta.obj_of(o["cls"]), score=float(o["score"]),
-                                             R_m2c=o["R"], t_m2c=o["t"], R_coarse=out["R_coarse"][i].detach().cpu().double().numpy(),
+                                             R_m2c=o["R"], t_m2c=o["t"], R_coarse=R_c[i],
                                              mask=o["mask"], timings=timing))
         return results
 
