@@ -15,7 +15,6 @@ path, images) before loading the run or writing anything.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
@@ -121,32 +120,16 @@ def predict_frames(model, dataset, device, oracle_masks: bool = False, use_depth
         one :class:`FramePrediction` per frame, in dataset order; ``seconds`` includes the
         network only (not the image reading; with ``jobs`` > 1, on one thread).
     """
-    from sphpose_cli.data.loader import collate
+    from sphpose_cli.engine.frame_workers import PredictedFrames, in_workers
 
     out = []
     model.eval()
     progress = or_null(progress)
     progress.start(len(dataset), "infer")
-    if jobs > 1 and device.type == "cpu":
-        from sphpose_cli.engine.frame_workers import predicted_frames
-
-        for frame, dets, seconds in predicted_frames(model, dataset, jobs, oracle_masks, use_depth):
-            out.append(FramePrediction(frame, dets, seconds))
-            progress.advance(1)
-        return out
-    for i in range(len(dataset)):
-        b = collate([dataset[i]])
-        rgb, K = b["rgb"].to(device), b["K"].to(device)
-        depth = b["depth"].to(device) if use_depth else None
-        gt = b["instances"] if oracle_masks else None
-        if device.type == "cuda":
-            torch.cuda.synchronize()
-        t0 = time.perf_counter()
-        with torch.no_grad():
-            dets = model.predict(rgb, depth, K, gt_instances=gt)[0]
-        if device.type == "cuda":
-            torch.cuda.synchronize()
-        out.append(FramePrediction(b["frame"][0], list(dets), time.perf_counter() - t0))
+    frames = PredictedFrames(model, dataset, device, oracle_masks, use_depth)
+    items = in_workers(frames, jobs) if jobs > 1 and device.type == "cpu" else (frames[i] for i in range(len(frames)))
+    for frame, dets, seconds in items:
+        out.append(FramePrediction(frame, dets, seconds))
         progress.advance(1)
     return out
 

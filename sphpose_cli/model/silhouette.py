@@ -114,14 +114,16 @@ def silhouette_translation(mask: np.ndarray, K: np.ndarray, model_pts: np.ndarra
     s = max(int(np.ceil(max_shift * side)), 1)
     pts = np.asarray(model_pts, np.float64) @ np.asarray(R, np.float64).T
     H, W = mask.shape
-    pad = s + 1 + max(H, W)      # the gains padded: beyond the image unknown (0); a silhouette beyond the pad is cut
+    # The gains, padded by 2 s + 2 with 0 (beyond the image: unknown). A silhouette pixel more than s
+    # outside the image stays outside it at every shift searched, so such points are dropped.
+    pad = 2 * s + 2
     gains = np.zeros((H + 2 * pad, W + 2 * pad))
     gains[pad:pad + H, pad:pad + W] = _weights(mask, fg, occluder_weight)
 
     def score(tz: np.ndarray) -> tuple[float, float, float]:
         """The silhouette of ``(R, tz)`` on its own box (one pixel of margin) against the gains there."""
         uv = np.rint(project(pts + tz, K)) + pad
-        keep = ((uv >= s + 1) & (uv < np.array([W, H]) + 2 * pad - s - 1)).all(1)
+        keep = ((uv >= pad - s) & (uv < np.array([W, H]) + pad + s)).all(1)
         if not keep.any():
             return -np.inf, 0.0, 0.0
         uv = uv[keep]
