@@ -28,8 +28,10 @@ $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip setuptools wheel
 	# torch first and pinned: an unpinned resolve would pull a multi-GB CUDA build.
-	$(PIP) install -q "$(TORCH)"
-	$(PIP) install -q -e ".[test]"
+	$(PIP) install -q --no-compile "$(TORCH)"
+	$(PIP) install -q --no-compile -e ".[test]"
+	# byte-compiled afterwards on every core (pip compiles one file at a time: 25 s of torch's alone)
+	$(PY) -m compileall -q -j 0 $(VENV)/lib > /dev/null || true
 	@$(PY) -c "import sphpose_cli, torch; print('sphpose installed; torch', torch.__version__)"
 	@touch $@
 

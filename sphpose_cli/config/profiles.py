@@ -53,8 +53,10 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         "data": dict(workers=1, crop_shift=0.05, crop_scale=0.05),
         "seg": dict(_CPU_SEG, dropout=0.0),
         # L = 4 (tests, ablations)
+        # the coarse rotation read out as the probability-weighted mean of the cells within 70° of the
+        # argmax (session 18: +0.5 ALL ADD-S on three trainings)
         "sphere": dict(lmax=4, proj_channels=16, proj_bandwidth=8, s2_channels=8, so3_channels=(8, 8, 8, 1),
-                       mlp_hidden=64),
+                       mlp_hidden=64, readout_mean_deg=70.0),
         # 10×10 grid (100 → 361 → 1,369 vertices), width 32, one layer per group
         "graph": dict(grid_size=10, num_samples=200, hidden_dim=32, layers_per_group=(1, 1, 1), vote_cap=300,
                       vote_seeds=48),

@@ -151,6 +151,9 @@ class SphereConfig(Section):
         readout_grid: at inference, the coarse rotation is the argmax of the same band-limited
             output on this finer grid (ours; 0 = ``grid``, the paper's); training, the loss, the
             hypotheses' cells keep ``grid``.
+        readout_mean_deg: at inference, the coarse rotation is the probability-weighted chordal
+            mean of the output grid's cells within this angle (degrees) of the argmax cell (ours:
+            a sub-cell estimate; 0 = the argmax cell, the paper's).
         lmax: bandwidth L of every spherical layer.
         proj_channels: channels after the 1x1 conv, projected onto the hemisphere.
         proj_bandwidth: Driscoll-Healy bandwidth b of the hemisphere grid (2b x 2b sphere grid,
@@ -174,6 +177,7 @@ class SphereConfig(Section):
     head: str = "sphere"
     grid: int = 20
     readout_grid: int = 0
+    readout_mean_deg: float = 0.0
     lmax: int = 10
     proj_channels: int = 32
     proj_bandwidth: int = 24
@@ -193,6 +197,7 @@ class SphereConfig(Section):
         check.one_of(self.key("grid"), self.grid, SPHERE_GRIDS)
         if self.readout_grid:
             check.one_of(self.key("readout_grid"), self.readout_grid, SPHERE_GRIDS)
+        check.at_least(self.key("readout_mean_deg"), self.readout_mean_deg, 0, integer=False)
         check.at_least(self.key("lmax"), self.lmax, 1)
         check.positive(self.key("proj_channels"), self.proj_channels, integer=True)
         check.at_least(self.key("proj_bandwidth"), self.proj_bandwidth, self.lmax + 1)

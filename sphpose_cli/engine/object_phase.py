@@ -160,13 +160,14 @@ def object_phase_losses(model, cache: CropCache, idx: torch.Tensor, theta: torch
     return {"loss": total_loss(res, model.cfg.loss), **res}
 
 
-def _seg_batches(train_set, n: int, seed: int):
-    """Endless batches of ``n`` augmented training frames, epoch after epoch (seeded)."""
+def _seg_batches(train_set, n: int, seed: int, workers: int = 0):
+    """Endless batches of ``n`` augmented training frames, epoch after epoch (seeded), loaded in
+    ``workers`` processes (0: this one; the batches are the same either way)."""
     sampler = EpochSampler(len(train_set), seed)
     epoch = 0
     while True:
         sampler.set_epoch(epoch)
-        yield from make_loader(train_set, sampler, n, 0, drop_last=True)
+        yield from make_loader(train_set, sampler, n, workers, drop_last=True)
         epoch += 1
 
 
@@ -191,7 +192,7 @@ def param_groups(model, cfg) -> list[dict]:
 
 
 def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress | None = None,
-                     log=None, train_set=None, hook=None) -> None:
+                     log=None, train_set=None, hook=None, workers: int = 0) -> None:
     """``cfg.train.object_steps`` AdamW steps of the object branches on ``cache`` (in place).
 
     Batches of ``cfg.model.max_train_instances`` (64 when 0) instances drawn without replacement
@@ -202,7 +203,7 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
     the budget it needs. ``log`` (a :class:`~sphpose_cli.engine.logging.MetricsLog`) receives a
     ``{"event": "object_step", ...}`` record every ``train.log_every`` steps; ``hook(step)``, when
     given, runs after every step (the trainer's timed validation; it leaves the model in
-    training mode).
+    training mode). ``workers``: the segmentation frames' loader processes (:func:`_seg_batches`).
     """
     tc = cfg.train
     steps = int(tc.object_steps)
@@ -210,7 +211,7 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
     train_seg = ("seg",) if n_seg else ()
     params = [p for name, p in model.named_parameters()
               if name.split(".")[0] in OBJECT_BRANCHES + train_seg and p.requires_grad]
-    frames = _seg_batches(train_set, n_seg, seed) if n_seg else None
+    frames = _seg_batches(train_set, n_seg, seed, workers) if n_seg else None
     opt = torch.optim.AdamW(params, lr=tc.lr, weight_decay=tc.weight_decay)
     warm = max(1, steps // 20)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, steps, warm, "cosine"))
@@ -247,14 +248,14 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
 
 
 def object_phase(model, ds, meta, cfg, train_set, progress: Progress | None = None, log=None,
-                 hook=None) -> bool:
+                 hook=None, workers: int = 0) -> bool:
     """The whole phase for a trainer: cache the crops of ``train_set``'s frames (unaugmented),
-    then :func:`run_object_phase` (segmentation frames from ``train_set`` itself; ``hook`` as there). False when
+    then :func:`run_object_phase` (segmentation frames from ``train_set`` itself; ``hook``, ``workers`` as there). False when
     interrupted (Ctrl-C; the model is then half-trained and the caller saves nothing)."""
     plain = PoseDataset(ds, [], meta, cfg, train=False, frames=train_set.frames)
     try:
         cache = build_crop_cache(model, plain, progress)
-        run_object_phase(model, cache, cfg, int(cfg.train.seed), progress, log, train_set, hook)
+        run_object_phase(model, cache, cfg, int(cfg.train.seed), progress, log, train_set, hook, workers)
     except KeyboardInterrupt:
         return False
     return True

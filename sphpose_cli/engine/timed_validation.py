@@ -47,7 +47,7 @@ class TimedValidation:
         metrics = {}
         if tr.info.is_main:
             metrics = validate(tr.model, tr.ds, tr.val_frames, tr.meta, tr.cfg, tr.device,
-                               tr.out / "val" / f"min_{mark:g}")
+                               tr.out / "val" / f"min_{mark:g}", jobs=tr.val_jobs)
         metrics = D.broadcast_object(metrics, tr.info)
         tr.log.write({"event": "val", "mark_min": mark, "epoch": tr.epoch, "global_step": tr.global_step,
                       "object_step": object_step, "train_min": tr.clock.wall_s / 60,

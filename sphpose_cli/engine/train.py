@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import gc
 import math
+import os
 import random
 import time
 from pathlib import Path
@@ -138,6 +139,9 @@ class _Trainer:
         self.sampler = EpochSampler(len(self.train_set), seed, True, info.rank, info.world_size)
         self.bs = batch_size_of(cfg)
         self.workers = workers_of(cfg, self.opts.workers)
+        # validation predicts its frames in forked one-thread processes (the same poses) on one CPU process
+        self.val_jobs = min(os.cpu_count() or 1, 4) if self.device.type == "cpu" and not info.enabled else 1
+        self._plotted = -math.inf
         self.steps_per_epoch = math.ceil(self.sampler.per_rank() / self.bs)
         self.epochs = int(cfg.train.epochs)
         total = self.epochs * self.steps_per_epoch
@@ -252,7 +256,7 @@ class _Trainer:
                 or self.object_done or self.global_step > 0:
             return True
         if not object_phase(self.model, self.ds, self.meta, self.cfg, self.train_set, self.progress, self.log,
-                            hook=self._timed_validation):
+                            hook=self._timed_validation, workers=self.workers):
             return False
         self.object_done = True
         self._save(0, 0, 0)
@@ -356,7 +360,7 @@ class _Trainer:
         if self.opts.validate and self.val_frames and (last or (val_every > 0 and (e + 1) % val_every == 0)):
             if self.info.is_main:
                 metrics = validate(self.model, self.ds, self.val_frames, self.meta, self.cfg, self.device,
-                                   self.out / "val" / f"epoch_{e + 1:03d}")
+                                   self.out / "val" / f"epoch_{e + 1:03d}", jobs=self.val_jobs)
             metrics = D.broadcast_object(metrics, self.info)
         self.clock.mark()  # validation is not training time
         score = metrics.get("val_add_s_auc")  # best by ALL ADD(-S) AUC
@@ -368,8 +372,9 @@ class _Trainer:
               "best": is_best, "world_size": self.info.world_size}
         self.log.write(ev)
         self._save(e + 1, 0, self.global_step, best=is_best or (self.best is None and last))
-        if self.info.is_main:
+        if self.info.is_main and (last or time.monotonic() - self._plotted > 60):   # ~1 s a plot
             plot_loss_curve(self.log.path, self.out / "loss_curve.png")
+            self._plotted = time.monotonic()
             if metrics:
                 write_learning_curve(self.log.path, self.out / "learning_curve.csv", self.out / "learning_curve.png")
         val = ""

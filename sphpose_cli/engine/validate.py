@@ -40,8 +40,9 @@ def train_val_frames(ds, cfg) -> tuple[list[Frame], list[Frame]]:
     return [f for i, f in enumerate(train) if i not in pick], [f for i, f in enumerate(train) if i in pick]
 
 
-def validate(model, ds, frames: list[Frame], meta, cfg, device, out_dir: Path) -> dict:
-    """Predict ``frames``, score them with the evaluator into ``out_dir``; RNG states untouched.
+def validate(model, ds, frames: list[Frame], meta, cfg, device, out_dir: Path, jobs: int = 1) -> dict:
+    """Predict ``frames`` (in ``jobs`` processes on the CPU, ``engine.infer.predict_frames``), score
+    them with the evaluator into ``out_dir``; RNG states untouched.
 
     Returns:
         {"val_adds_auc": ALL ADD-S AUC (%), "val_add_s_auc": ALL ADD(-S) AUC (%), "val_frames": n,
@@ -61,7 +62,7 @@ def validate(model, ds, frames: list[Frame], meta, cfg, device, out_dir: Path) -
         with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []):
             model.eval()
             dataset = PoseDataset(ds, [], meta, cfg, train=False, frames=frames)
-            preds = predict_frames(model, dataset, device, oracle_masks=bool(cfg.model.oracle_masks))
+            preds = predict_frames(model, dataset, device, oracle_masks=bool(cfg.model.oracle_masks), jobs=jobs)
             scores = score_predictions(ds, frames, preds, Path(out_dir))
     finally:
         np.random.set_state(np_state)

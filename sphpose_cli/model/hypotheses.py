@@ -72,12 +72,13 @@ def hypothesis_rotations(rot_head, out: dict, cfg) -> list[np.ndarray]:
 
     Returns:
         per object, (k', 3, 3) float64 ``R_m2c = R_ray · R_cell`` of its top cells (see
-        :func:`nms_cells`); row 0 is the head's argmax cell (the coarse rotation).
+        :func:`nms_cells`); row 0, the head's argmax cell, is the coarse rotation as read out
+        (``out["R_coarse"]``: the cell itself, or with ``sphere.readout_*`` its finer estimate).
     """
     cells = rot_head.top_cells(out["rot_out"], int(cfg.model.hypotheses), nms_radius(cfg))
     grid = grid_rotations(int(cfg.sphere.grid))
-    R_ray = out["R_ray"].detach().cpu().double()
-    return [(R_ray[i] @ grid[c]).numpy() for i, c in enumerate(cells)]
+    R_ray, R_c = out["R_ray"].detach().cpu().double(), out["R_coarse"].detach().cpu().double()
+    return [torch.cat([R_c[i, None], R_ray[i] @ grid[c[1:]]]).numpy() for i, c in enumerate(cells)]
 
 
 def depth_fitness(tree: cKDTree, obs: np.ndarray, R: np.ndarray, t: np.ndarray,

@@ -121,3 +121,16 @@ def test_readout_grid_reads_the_same_function_finer_at_inference_only():
     assert torch.equal(out["R"], fine) and out["logits"].shape == (2, 20 ** 3)   # the loss' grid stays
     head.train()
     assert torch.equal(head(feat)["R"], index_to_R(head(feat)["index"], 20).to(out["R"]))
+
+
+def test_readout_mean_is_the_local_mean_at_inference_only():
+    from sphpose_cli.model.sphere.so3grid import index_to_R, local_mean_rotation
+
+    head = build_rotation_head(SphereConfig(**MINI, readout_mean_deg=30.0), in_channels=2)
+    feat = torch.randn(2, 2, 8, 8)
+    head.eval()
+    out = head(feat)
+    mean = local_mean_rotation(out["logits"], out["index"], 20, math.radians(30)).to(out["R"])
+    assert torch.allclose(out["R"], mean) and not torch.allclose(out["R"], index_to_R(out["index"], 20).to(out["R"]))
+    head.train()
+    assert torch.equal(head(feat)["R"], index_to_R(head(feat)["index"], 20).to(out["R"]))

@@ -60,3 +60,36 @@ def test_config_rejects_other_grid_sizes():
     with pytest.raises(SphposeError, match="sphere.grid"):
         SphereConfig(grid=30)
     assert SphereConfig().grid == 20
+
+
+def test_local_mean_readout_finds_the_peak_between_cells():
+    from sphpose_cli.model.sphere.so3grid import grid_rotations, local_mean_rotation
+
+    G = 20
+    cells = grid_rotations(G)
+    torch.manual_seed(0)
+    R0 = o3.rand_matrix(50, dtype=torch.float64)
+    logits = 20 * torch.einsum("bij,nij->bn", R0, cells)      # a broad peak at off-grid R0
+    idx = logits.argmax(1)
+    err_cell = geodesic_angle(cells[idx], R0)
+    err_mean = geodesic_angle(local_mean_rotation(logits, idx, G, math.radians(30)), R0)
+    assert math.degrees(err_cell.median()) > 5 and math.degrees(err_mean.median()) < 2.5
+    assert torch.allclose(torch.linalg.det(local_mean_rotation(logits, idx, G, 0.5)), torch.ones(50, dtype=torch.float64))
+
+
+def test_local_mean_readout_hand_cases():
+    from sphpose_cli.model.sphere.so3grid import grid_rotations, local_mean_rotation
+
+    G = 10
+    cells = grid_rotations(G)
+    logits = torch.randn(3, G ** 3, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
+    idx = torch.tensor([5, 123, 999])
+    assert torch.allclose(local_mean_rotation(logits, idx, G, 1e-3), cells[idx], atol=1e-12)   # the cell alone
+    # two neighbouring cells (alpha steps of 36°) of equal probability, the rest far below: the midpoint
+    a, b = 0 * G * G + 4 * G + 0, 1 * G * G + 4 * G + 0            # (a, j, c) flat: (a * G + j) * G + c
+    lg = torch.full((1, G ** 3), -1e3, dtype=torch.float64)
+    lg[0, a] = lg[0, b] = 0.0
+    Rm = local_mean_rotation(lg, torch.tensor([a]), G, math.radians(40))[0]
+    half = geodesic_angle(cells[a], cells[b]) / 2
+    assert float(geodesic_angle(Rm, cells[a])) == pytest.approx(float(half), abs=1e-9)
+    assert float(geodesic_angle(Rm, cells[b])) == pytest.approx(float(half), abs=1e-9)

@@ -30,7 +30,8 @@ from sphpose_cli.geometry.torch_rotations import rot6d_to_R
 from sphpose_cli.model.sphere.fourier import SO3Fourier
 from sphpose_cli.model.sphere.layers import S2Conv, SO3Act, SO3Conv, SO3Norm
 from sphpose_cli.model.sphere.projection import HemisphereProjection, sample_alpha_beta_map, uv_to_sphere
-from sphpose_cli.model.sphere.so3grid import R_to_index, index_to_R, orbit_cell_mask, soft_targets, split_index
+from sphpose_cli.model.sphere.so3grid import (R_to_index, index_to_R, local_mean_rotation, orbit_cell_mask, soft_targets,
+                                              split_index)
 
 
 class SphereStack(nn.Module):
@@ -79,7 +80,12 @@ class SphericalHead(nn.Module):
         F, hidden = self.stack(f)
         F = F[:, 0]
         fiber = hidden.amax(dim=-1).transpose(-1, -2)  # max over gamma: (B, C, n_beta, n_alpha)
-        out = {"coeffs": F, "point_feat": torch.cat([fiber, fiber[..., :1]], dim=-1)}
+        return {"point_feat": torch.cat([fiber, fiber[..., :1]], dim=-1), **self.read(F)}
+
+    def read(self, F: torch.Tensor) -> dict:
+        """The read-out of output coefficients F (B, so3_dim): ``coeffs``, ``index``, ``R`` and the
+        dense ``logits`` (as :meth:`forward_coeffs`)."""
+        out = {"coeffs": F}
         B = F.shape[0]
         if B * self.out_grid.size <= self.cfg.max_dense_logits:
             out["logits"] = self.out_grid.to_grid(F).reshape(B, -1)
@@ -91,6 +97,9 @@ class SphericalHead(nn.Module):
         if readout is not None:                                # the same function, read finer
             Gr = self.cfg.readout_grid
             out["R"] = index_to_R(self._stream_argmax(F.detach(), readout, Gr), Gr).to(F)
+        elif not self.training and self.cfg.readout_mean_deg > 0:    # a sub-cell estimate
+            logits = out["logits"].detach() if "logits" in out else self.grid_logits(out)
+            out["R"] = local_mean_rotation(logits, out["index"], self.G, math.radians(self.cfg.readout_mean_deg)).to(F)
         return out
 
     def readout(self, device=None) -> SO3Fourier | None:

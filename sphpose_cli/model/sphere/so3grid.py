@@ -124,6 +124,28 @@ def grid_rotations(G: int) -> torch.Tensor:
     return _GRID_CACHE[G]
 
 
+def local_mean_rotation(logits: torch.Tensor, index: torch.Tensor, G: int, radius: float) -> torch.Tensor:
+    """Sub-cell read-out: the probability-weighted chordal mean of the cells near the argmax.
+
+    Args:
+        logits: (B, G^3) grid logits, flat-index order; index: (B,) long, each row's chosen cell;
+        G: the grid; radius: radians, the cells within this geodesic angle of the chosen one.
+    Returns:
+        (B, 3, 3) float64 ``R_m2c``: the rotation nearest (Frobenius) to ``sum_i p_i R_i`` over
+        those cells, ``p`` the softmax of the row (the chosen cell alone when radius is 0).
+    """
+    cells = grid_rotations(G).to(logits.device)                       # (G^3, 3, 3)
+    chosen = cells[index]                                              # (B, 3, 3)
+    cos = (torch.einsum("bij,nij->bn", chosen, cells) - 1) / 2         # cos of the angle to each cell
+    near = cos >= math.cos(radius) - 1e-9
+    w = torch.softmax(logits.double(), dim=1) * near
+    M = torch.einsum("bn,nij->bij", w, cells)
+    U, _, Vh = torch.linalg.svd(M)
+    d = torch.linalg.det(U @ Vh)
+    U = torch.cat([U[..., :2], U[..., 2:] * d[:, None, None]], dim=-1)
+    return U @ Vh
+
+
 def soft_targets(R_targets: torch.Tensor, G: int, sigma: float, chunk: int = 1 << 22) -> torch.Tensor:
     """Gaussian target distribution over the grid around one rotation or a set (an orbit).
 
