@@ -1,6 +1,8 @@
 """How fast this CPU is right now: 40 forward + backward passes of one 3 × 3 convolution (16 × 32 × 64²,
 32 channels) on 2 threads. A shared or throttled machine's speed drifts (session 17: the same training
-658 s, 796 s, 916 s within 70 minutes); run this beside a timing to say which speed it had.
+658 s, 796 s, 916 s within 70 minutes); run this beside a timing to say which speed it had. A
+spot check, not a prediction: session 18's two fresh-clone demos started at 1.70 s and 1.13 s, and the
+second trained slower (21.5 against 26.2 CPU minutes for the same steps).
 
     .venv/bin/python benchmarks/cpu_speed.py        # prints seconds (session 17's machine: 1.2–1.9 s)
 """
