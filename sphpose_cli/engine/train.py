@@ -18,6 +18,7 @@ import gc
 import math
 import os
 import random
+import sys
 import time
 from pathlib import Path
 
@@ -139,8 +140,10 @@ class _Trainer:
         self.sampler = EpochSampler(len(self.train_set), seed, True, info.rank, info.world_size)
         self.bs = batch_size_of(cfg)
         self.workers = workers_of(cfg, self.opts.workers)
-        # validation predicts its frames in forked one-thread processes (the same poses) on one CPU process
-        self.val_jobs = min(os.cpu_count() or 1, 4) if self.device.type == "cpu" and not info.enabled else 1
+        # validation predicts its frames in forked one-thread processes (the same poses): one CPU process, Linux
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        forks = self.device.type == "cpu" and not info.enabled and sys.platform.startswith("linux")
+        self.val_jobs = min(cores, 4) if forks else 1
         self._plotted = -math.inf
         self.steps_per_epoch = math.ceil(self.sampler.per_rank() / self.bs)
         self.epochs = int(cfg.train.epochs)

@@ -108,3 +108,6 @@ def test_validate_logs_the_median_coarse_error(toy_data, tmp_path):
             want.append(symmetric_angle(np.eye(3), g.R_m2c, o.symmetries_discrete if o.symmetric else [],
                                         o.symmetries_continuous if o.symmetric else []))
     assert res["rot_coarse_med_deg"] == pytest.approx(math.degrees(float(np.median(want))), abs=1e-9)
+    # the frames in two forked processes (the trainer's default on a Linux CPU run): the same scores
+    res2 = validate(net, ds, frames, meta, cfg, torch.device("cpu"), tmp_path / "val2", jobs=2)
+    assert res2 == pytest.approx(res, abs=1e-9)
