@@ -133,6 +133,7 @@ def local_mean_rotation(logits: torch.Tensor, index: torch.Tensor, G: int, radiu
     Returns:
         (B, 3, 3) float64 ``R_m2c``: the rotation nearest (Frobenius) to ``sum_i p_i R_i`` over
         those cells, ``p`` the softmax of the row (the chosen cell alone when radius is 0).
+    Dense over the grid: (B, G^3) float64 and the cached cell rotations (G = 120: 1.7 M cells).
     """
     cells = grid_rotations(G).to(logits.device)                       # (G^3, 3, 3)
     chosen = cells[index]                                              # (B, 3, 3)
