@@ -12,12 +12,13 @@ are redone only when their inputs are newer). Run with ``.venv/bin/python script
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+from sphpose_cli.eval.metrics import default_threads
 
 ROOT = Path(__file__).resolve().parents[1]
 PROFILE = sys.argv[sys.argv.index("--profile") + 1] if "--profile" in sys.argv else "mini"
@@ -40,7 +41,7 @@ HYPOTHESES = 10 if PROFILE == "mini" else 5
 SPHPOSE = [sys.executable, "-m", "sphpose_cli"]
 # the split passes predict their frames in this many one-thread processes (the same poses; the
 # verification's numpy runs on one core a process: 173 s of the demo on one process)
-JOBS = ["--jobs", str(max(1, min(os.cpu_count() or 1, 4)))]
+JOBS = ["--jobs", str(min(default_threads(), 4))]
 
 
 def label(extra: str = "") -> str:

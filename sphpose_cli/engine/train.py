@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import gc
 import math
-import os
 import random
 import sys
 import time
@@ -39,6 +38,7 @@ from sphpose_cli.engine.timed_validation import TimedValidation
 from sphpose_cli.engine.train_options import TrainOptions, TrainResult
 from sphpose_cli.engine.validate import train_val_frames, validate
 from sphpose_cli.errors import SphposeError
+from sphpose_cli.eval.metrics import default_threads
 from sphpose_cli.utils.atomic import check_output_dir, removed_on_error, write_json
 from sphpose_cli.utils.progress import NO_PROGRESS, Progress, or_null
 from sphpose_cli.utils.signals import StopFlag
@@ -141,9 +141,8 @@ class _Trainer:
         self.bs = batch_size_of(cfg)
         self.workers = workers_of(cfg, self.opts.workers)
         # validation predicts its frames in forked one-thread processes (the same poses): one CPU process, Linux
-        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
         forks = self.device.type == "cpu" and not info.enabled and sys.platform.startswith("linux")
-        self.val_jobs = min(cores, 4) if forks else 1
+        self.val_jobs = min(default_threads(), 4) if forks else 1
         self._plotted = -math.inf
         self.steps_per_epoch = math.ceil(self.sampler.per_rank() / self.bs)
         self.epochs = int(cfg.train.epochs)

@@ -98,8 +98,8 @@ class SphericalHead(nn.Module):
             Gr = self.cfg.readout_grid
             out["R"] = index_to_R(self._stream_argmax(F.detach(), readout, Gr), Gr).to(F)
         elif not self.training and self.cfg.readout_mean_deg > 0:    # a sub-cell estimate
-            logits = out["logits"].detach() if "logits" in out else self.grid_logits(out)
-            out["R"] = local_mean_rotation(logits, out["index"], self.G, math.radians(self.cfg.readout_mean_deg)).to(F)
+            out["R"] = local_mean_rotation(self.grid_logits(out), out["index"], self.G,
+                                           math.radians(self.cfg.readout_mean_deg)).to(F)
         return out
 
     def readout(self, device=None) -> SO3Fourier | None:
