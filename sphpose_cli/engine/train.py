@@ -140,8 +140,9 @@ class _Trainer:
         self.sampler = EpochSampler(len(self.train_set), seed, True, info.rank, info.world_size)
         self.bs = batch_size_of(cfg)
         self.workers = workers_of(cfg, self.opts.workers)
-        # validation predicts its frames in forked one-thread processes (the same poses): one CPU process, Linux
-        forks = self.device.type == "cpu" and not info.enabled and sys.platform.startswith("linux")
+        # validation predicts its frames in forked one-thread processes (the same poses) in a single-process
+        # run on Linux; predict_frames forks only on the CPU
+        forks = not info.enabled and sys.platform.startswith("linux")
         self.val_jobs = min(default_threads(), 4) if forks else 1
         self._plotted = -math.inf
         self.steps_per_epoch = math.ceil(self.sampler.per_rank() / self.bs)

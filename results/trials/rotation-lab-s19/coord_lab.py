@@ -9,6 +9,7 @@ from sphpose_cli.data.loader import PoseDataset
 from sphpose_cli.engine.object_phase import build_crop_cache, roll_about_ray, roll_vectors
 from sphpose_cli.geometry.torch_rotations import ray_rotation
 from sphpose_cli.model.centre_field import crop_points
+from sphpose_cli.model.graph.fitting import kabsch
 from sphpose_cli.model.meta import DatasetMeta
 from sphpose_cli.model.network import build_model
 from sphpose_cli.model.symmetry import SymmetryGroup, symmetric_angle, symmetric_targets
@@ -39,17 +40,10 @@ opt = torch.optim.AdamW(params, lr=lr, weight_decay=1e-4)
 sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: min(1, (s + 1) / 60) * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(s, steps) / steps))))
 def coords(taps, Z):
     return F.interpolate(head(taps[tap]), size=(Z, Z), mode="bilinear", align_corners=False)
-def kabsch(P, M, w):
-    """P = R M + t; P, M (n,3); w (n,) -> R, t"""
-    w = w / w.sum(); pc = (w[:, None] * P).sum(0); mc = (w[:, None] * M).sum(0)
-    H = ((M - mc) * w[:, None]).T @ (P - pc)
-    U, S, Vt = torch.linalg.svd(H); d = torch.sign(torch.det(Vt.T @ U.T))
-    D = torch.diag(torch.tensor([1., 1., float(d)], dtype=P.dtype)); R = Vt.T @ D @ U.T
-    return R, pc - R @ mc
 def robust_fit(P, M, d):
     w = torch.ones(len(P), dtype=P.dtype)
     for it in range(4):
-        R, t = kabsch(P, M, w)
+        R, t = (torch.from_numpy(a) for a in kabsch(M.numpy(), P.numpy(), w.numpy()))   # P = R M + t
         r = (P - (M @ R.T + t)).norm(dim=1)
         thr = max(float(r.median()) * 2.0, 0.01 * d)
         w = (r < thr).to(P.dtype) + 1e-6

@@ -24,6 +24,7 @@ import math
 
 import torch
 
+from sphpose_cli.geometry.rotations import project_to_SO3
 from sphpose_cli.model.sphere.fourier import SO3Fourier
 
 C_CAM_TO_SPHERE = ((1.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 1.0, 0.0))
@@ -134,6 +135,7 @@ def local_mean_rotation(logits: torch.Tensor, index: torch.Tensor, G: int, radiu
         (B, 3, 3) float64 ``R_m2c``: the rotation nearest (Frobenius) to ``sum_i p_i R_i`` over
         those cells, ``p`` the softmax of the row (the chosen cell alone when radius is 0).
     Dense over the grid: (B, G^3) float64 and the cached cell rotations (G = 120: 1.7 M cells).
+    Not differentiable (an inference read-out; the projection is ``geometry.rotations.project_to_SO3``).
     """
     cells = grid_rotations(G).to(logits.device)                       # (G^3, 3, 3)
     chosen = cells[index]                                              # (B, 3, 3)
@@ -141,10 +143,7 @@ def local_mean_rotation(logits: torch.Tensor, index: torch.Tensor, G: int, radiu
     near = cos >= math.cos(radius) - 1e-9
     w = torch.softmax(logits.double(), dim=1) * near
     M = torch.einsum("bn,nij->bij", w, cells)
-    U, _, Vh = torch.linalg.svd(M)
-    d = torch.linalg.det(U @ Vh)
-    U = torch.cat([U[..., :2], U[..., 2:] * d[:, None, None]], dim=-1)
-    return U @ Vh
+    return torch.from_numpy(project_to_SO3(M.detach().cpu().numpy())).to(logits.device)
 
 
 def soft_targets(R_targets: torch.Tensor, G: int, sigma: float, chunk: int = 1 << 22) -> torch.Tensor:
