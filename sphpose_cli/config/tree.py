@@ -248,6 +248,8 @@ class TrainConfig(Section):
     #13; 0 = off; needs ``model.crop_input=image``). object_seg_frames: each of those steps also trains
     the segmentation on this many augmented frames (0 = it waits for the epochs). object_lr_scale: the
     epochs train the object phase's branches at ``lr ×`` this (1 = as the rest; ours, issue #13).
+    object_phase_lr_scale: the object phase trains those branches at ``lr ×`` this, the segmentation
+    at ``lr`` (1 = one rate; ours, issue #13, session 20).
     val_minutes: also validate when the training clock (wall minutes, validation excluded) first
     passes each of these marks, during the object phase too (ours, issue #13: a learning curve
     against time, e.g. ``5,15,30,60,120``; empty = by epochs only, ``val_every``)."""
@@ -270,6 +272,7 @@ class TrainConfig(Section):
     object_steps: int = 0
     object_seg_frames: int = 0
     object_lr_scale: float = 1.0
+    object_phase_lr_scale: float = 1.0
     val_minutes: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
@@ -279,17 +282,14 @@ class TrainConfig(Section):
         check.at_least(k("weight_decay"), self.weight_decay, 0, integer=False)
         check.at_least(k("batch_size"), self.batch_size, 1)
         check.flag(k("amp"), self.amp)
-        check.at_least(k("seed"), self.seed, 0)
-        check.at_least(k("val_every"), self.val_every, 0)
         check.at_least(k("log_every"), self.log_every, 1)
+        for name in ("seed", "val_every", "warmup_steps", "max_steps", "seg_frames", "object_steps",
+                     "object_seg_frames"):
+            check.at_least(k(name), getattr(self, name), 0)
         check.at_least(k("grad_clip"), self.grad_clip, 0, integer=False)
         check.one_of(k("scheduler"), self.scheduler, ("cosine", "constant"))
-        check.at_least(k("warmup_steps"), self.warmup_steps, 0)
-        check.at_least(k("max_steps"), self.max_steps, 0)
-        check.at_least(k("seg_frames"), self.seg_frames, 0)
-        check.at_least(k("object_steps"), self.object_steps, 0)
-        check.at_least(k("object_seg_frames"), self.object_seg_frames, 0)
         check.positive(k("object_lr_scale"), self.object_lr_scale)
+        check.positive(k("object_phase_lr_scale"), self.object_phase_lr_scale)
         for v in self.val_minutes:
             check.positive(k("val_minutes"), v)
         if list(self.val_minutes) != sorted(set(self.val_minutes)):

@@ -191,13 +191,31 @@ def param_groups(model, cfg) -> list[dict]:
     return [{"params": rest}, {"params": obj, "lr": float(tc.lr) * scale}]
 
 
+def phase_param_groups(model, cfg, train_seg: tuple[str, ...] = ()) -> list[dict]:
+    """The object phase's AdamW groups: the object branches (:data:`OBJECT_BRANCHES`) at ``train.lr ×
+    train.object_phase_lr_scale``, then (with ``train_seg = ("seg",)``) the segmentation at ``lr``.
+
+    Twice the rate for the branches (the mini profile; session 20): validation R_coarse 46.9° → 30.8°
+    and 38.3° → 27.7° on seeds 0 and 1, held-out ADD(-S) AUC +1.7 (``scripts/heldout.py``)."""
+    tc = cfg.train
+    named = [(n, p) for n, p in model.named_parameters() if p.requires_grad]
+    if float(tc.object_phase_lr_scale) == 1.0:  # one group, in the model's order (as before the key)
+        return [{"params": [p for n, p in named if n.split(".")[0] in OBJECT_BRANCHES + train_seg]}]
+    groups = [{"params": [p for n, p in named if n.split(".")[0] in OBJECT_BRANCHES],
+               "lr": float(tc.lr) * float(tc.object_phase_lr_scale)}]
+    if train_seg:
+        groups.append({"params": [p for n, p in named if n.split(".")[0] in train_seg]})
+    return groups
+
+
 def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress | None = None,
                      log=None, train_set=None, hook=None, workers: int = 0) -> None:
     """``cfg.train.object_steps`` AdamW steps of the object branches on ``cache`` (in place).
 
     Batches of ``cfg.model.max_train_instances`` (64 when 0) instances drawn without replacement
-    by a generator seeded with ``seed``; the learning rate ``train.lr`` with a warm-up of 5 % and a
-    cosine decay over the phase. With ``train.object_seg_frames`` > 0 and ``train_set`` (the
+    by a generator seeded with ``seed``; the learning rate ``train.lr`` (the object branches' ×
+    ``train.object_phase_lr_scale``, :func:`phase_param_groups`) with a warm-up of 5 % and a cosine
+    decay over the phase. With ``train.object_seg_frames`` > 0 and ``train_set`` (the
     augmented training frames), each step also trains the segmentation CNN on that many frames
     (its loss weighted ``loss.w_seg``): the object phase then costs the segmentation little of
     the budget it needs. ``log`` (a :class:`~sphpose_cli.engine.logging.MetricsLog`) receives a
@@ -210,9 +228,10 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
     n_seg = int(tc.object_seg_frames) if train_set is not None else 0
     train_seg = ("seg",) if n_seg else ()
     params = [p for name, p in model.named_parameters()
-              if name.split(".")[0] in OBJECT_BRANCHES + train_seg and p.requires_grad]
+              if name.split(".")[0] in OBJECT_BRANCHES + train_seg and p.requires_grad]  # the clip's order
+    groups = phase_param_groups(model, cfg, train_seg)
     frames = _seg_batches(train_set, n_seg, seed, workers) if n_seg else None
-    opt = torch.optim.AdamW(params, lr=tc.lr, weight_decay=tc.weight_decay)
+    opt = torch.optim.AdamW(groups, lr=tc.lr, weight_decay=tc.weight_decay)
     warm = max(1, steps // 20)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, steps, warm, "cosine"))
     rng = np.random.default_rng([int(seed), 20261])

@@ -1,5 +1,6 @@
 """The object phase's crop roll is the camera roll about the crop's ray (``data/inplane.py``); the
-epochs' learning rate of the branches the phase trained (``train.object_lr_scale``)."""
+epochs' learning rate of the branches the phase trained (``train.object_lr_scale``) and the phase's
+own (``train.object_phase_lr_scale``)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import torch
 
 from sphpose_cli.data.inplane import roll_frame
 from sphpose_cli.config import load_config
-from sphpose_cli.engine.object_phase import param_groups, roll_about_ray
+from sphpose_cli.engine.object_phase import param_groups, phase_param_groups, roll_about_ray
 from sphpose_cli.engine.schedule import lr_factor
 from sphpose_cli.geometry.rotations import random_rotations
 from sphpose_cli.geometry.torch_rotations import ray_rotation
@@ -116,3 +117,30 @@ def test_one_group_without_a_scale_or_without_an_object_phase():
     for train in (dict(object_lr_scale=1.0), dict(object_lr_scale=0.1, object_steps=0)):
         net, _, opt = _groups(**train)
         assert len(opt.param_groups) == 1 and len(opt.param_groups[0]["params"]) == 8
+
+
+def test_the_phase_trains_the_object_branches_at_the_scaled_rate_and_the_segmentation_at_lr():
+    cfg = load_config("mini", overrides=["train.object_phase_lr_scale=2.5"])
+    net = _Net()
+    opt = torch.optim.AdamW(phase_param_groups(net, cfg, ("seg",)), lr=cfg.train.lr)
+    obj, seg = opt.param_groups
+    ids = lambda g: {id(p) for p in g["params"]}  # noqa: E731
+    assert ids(obj) == {id(p) for m in (net.zoom, net.rot_head) for p in m.parameters()}
+    assert ids(seg) == {id(p) for p in net.seg.parameters()}       # the graph is not in the phase
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: lr_factor(s, 100, 5, "cosine"))
+    for _ in range(40):
+        opt.step()
+        sched.step()
+    f = lr_factor(40, 100, 5, "cosine")
+    assert math.isclose(obj["lr"], 2.5 * cfg.train.lr * f, rel_tol=1e-9)
+    assert math.isclose(seg["lr"], cfg.train.lr * f, rel_tol=1e-9)
+    # without the segmentation frames: the object branches alone
+    assert len(phase_param_groups(net, cfg)) == 1
+
+
+def test_the_phase_keeps_one_group_in_model_order_at_scale_one():
+    cfg = load_config("paper", overrides=["train.object_phase_lr_scale=1"])
+    net = _Net()
+    (g,) = phase_param_groups(net, cfg, ("seg",))
+    expect = [p for n, p in net.named_parameters() if n.split(".")[0] in ("zoom", "rot_head", "seg")]
+    assert [id(p) for p in g["params"]] == [id(p) for p in expect] and "lr" not in g

@@ -37,8 +37,9 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: small 62be7845cf00, paper 24b9eb0ea840; before the mini profile's 5 % crop jitter: mini 38f3dfd29c71.
 #: Before model.rgb_translation and model.hypothesis_fit_points (session 17): mini 6fb4299264b2, small
 #: f044fcbb7dce, paper 3efb088df36e. Before sphere.readout_mean_deg (session 18): mini 6ae07c3d2eaa, small
-#: 00ca6fd07c4f, paper 7d317fcac312.
-HASHES = {"mini": "c6b844128e5e", "small": "9bd0794afa73", "paper": "379e9339b785"}
+#: 00ca6fd07c4f, paper 7d317fcac312. Before train.object_phase_lr_scale (session 20): mini c6b844128e5e,
+#: small 9bd0794afa73, paper 379e9339b785.
+HASHES = {"mini": "1aa26562b43c", "small": "11578d9a28e4", "paper": "3e510a7d4949"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
@@ -52,8 +53,9 @@ HASHES = {"mini": "c6b844128e5e", "small": "9bd0794afa73", "paper": "379e9339b78
 #: before train.object_lr_scale: mini 7c79cc32b961, small 0ad56cd6b2c3, paper d5d1bc0c3fd8;
 #: before data.crop_shift / crop_scale: mini 042ca9861bf2, small eeadbdb3645a, paper 24b9eb0ea840;
 #: before model.rgb_translation and model.hypothesis_fit_points: mini 56b6481754f8, small 4912cb6a6d74,
-#: paper 3efb088df36e; before sphere.readout_mean_deg: mini db6321b3df1d, small 695ae1d04571, paper 7d317fcac312)
-OLD_HASHES = {"mini": "015d9ae18bbe", "small": "61c4716d2e48", "paper": "379e9339b785"}
+#: paper 3efb088df36e; before sphere.readout_mean_deg: mini db6321b3df1d, small 695ae1d04571, paper 7d317fcac312;
+#: before train.object_phase_lr_scale: mini 015d9ae18bbe, small 61c4716d2e48, paper 379e9339b785)
+OLD_HASHES = {"mini": "c67c0a987f94", "small": "056526796f9f", "paper": "3e510a7d4949"}
 
 
 #: the CPU profiles' training recipe (issue #13): zoom-in crops of the image through an object CNN,
@@ -122,7 +124,9 @@ NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.h
               # the verification's candidates fitted on a subsample of the depth (session 17; 0 = all)
               "model.hypothesis_fit_points": 0,
               # the coarse rotation's sub-cell read-out (session 18; 0 = the argmax cell, the paper's)
-              "sphere.readout_mean_deg": 0.0}
+              "sphere.readout_mean_deg": 0.0,
+              # the object phase's rate for the object branches (session 20; 1 = train.lr)
+              "train.object_phase_lr_scale": 1.0}
 #: deliberate changes of the CPU profiles since the golden (issue #13: the training recipe that
 #: learns poses in the demo's budget; docs/network.md, "What our own choices bought")
 PROFILE_CHANGES = {"mini": MINI_RECIPE, "small": SMALL_RECIPE, "paper": {}}
