@@ -32,9 +32,10 @@ SPHPOSE = [sys.executable, "-m", "sphpose_cli"]
 
 
 def read_errors(folder: Path) -> tuple[list[dict], dict[str, bool]]:
-    """Per-instance rows of ``errors.csv`` and the symmetric flag per object from ``summary.json``."""
+    """Per-instance rows of ``errors.csv`` and the symmetric flag per object from ``table_ycb.csv``."""
     rows = list(csv.DictReader(open(folder / "errors.csv")))
-    sym = {r["object"]: bool(r["symmetric"]) for r in json.loads((folder / "summary.json").read_text())["rows"]}
+    sym = {r["object"]: r["symmetric"] == "1" for r in csv.DictReader(open(folder / "table_ycb.csv"))
+           if r["obj_id"]}
     return rows, sym
 
 

@@ -2,7 +2,6 @@
 
 import csv
 import importlib.util
-import json
 from pathlib import Path
 
 import pytest
@@ -45,7 +44,8 @@ def test_read_errors(tmp_path):
         w = csv.writer(f)
         w.writerow(["scene_id", "im_id", "obj_id", "object", "found", "add_m", "adds_m", "re_deg", "te_m"])
         w.writerow([1, 0, 2, "bowl", 0, "inf", "inf", "inf", "inf"])
-    (tmp_path / "summary.json").write_text(json.dumps({"rows": [{"object": "bowl", "symmetric": True}]}))
+    (tmp_path / "table_ycb.csv").write_text("object,obj_id,symmetric,instances,auc_adds\nbowl,1,1,1,0.0\n"
+                                             "mug,6,0,0,0.0\nALL,,,1,0.0\n")
     rows, sym = heldout.read_errors(tmp_path)
-    assert sym == {"bowl": True}
+    assert sym == {"bowl": True, "mug": False}
     assert heldout.pooled_scores(rows, sym, ["bowl"])["adds"] == 0.0
