@@ -61,19 +61,25 @@ def pooled_scores(rows: list[dict], sym: dict[str, bool], objects: list[str]) ->
     return out
 
 
+def _fail(msg: str) -> None:
+    """One line on stderr, exit code 2 (bad input)."""
+    print(f"heldout: {msg}", file=sys.stderr)
+    sys.exit(2)
+
+
 def _args(argv: list[str]) -> dict:
     opts = {"run": None, "seeds": "7,8,9", "jobs": "2", "tag": None, "set": []}
     it = iter(argv)
     for a in it:
         key = a.lstrip("-")
         if key not in opts:
-            sys.exit(f"heldout: unknown option {a!r}")
+            _fail(f"unknown option {a!r} (--run, --seeds, --jobs, --tag, --set)")
         val = next(it, None)
         if val is None:
-            sys.exit(f"heldout: {a} needs a value")
+            _fail(f"{a} needs a value")
         opts[key] = opts[key] + [val] if key == "set" else val
     if not opts["run"]:
-        sys.exit("heldout: --run RUN is required")
+        _fail("--run RUN is required")
     return opts
 
 
@@ -83,10 +89,12 @@ def main(argv: list[str]) -> None:
 
     o = _args(argv)
     run = Path(o["run"])
+    if not (run / "run.json").is_file():
+        _fail(f"{run}/run.json: not found (not a training run folder)")
     meta = json.loads((run / "run.json").read_text())
     name = meta["dataset"]["name"]
     if not name.startswith("synthetic-"):
-        sys.exit(f"heldout: {run}/run.json: trained on {name!r}, not a synthetic render")
+        _fail(f"{run}/run.json: trained on {name!r}, not a synthetic render")
     profile, objects = name.split("-", 1)[1], meta["dataset"]["names"]
     tag = o["tag"] or ("_".join(s.replace("=", "-") for s in o["set"]) or "default")
     out = run / "heldout" / tag
@@ -128,4 +136,7 @@ def main(argv: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    try:
+        main(sys.argv[1:])
+    except subprocess.CalledProcessError as e:  # the sphpose command printed its own reason
+        _fail(f"{' '.join(map(str, e.cmd[1:4]))} ... failed (exit {e.returncode})")

@@ -195,8 +195,8 @@ def phase_param_groups(model, cfg, train_seg: tuple[str, ...] = ()) -> list[dict
     """The object phase's AdamW groups: the object branches (:data:`OBJECT_BRANCHES`) at ``train.lr ×
     train.object_phase_lr_scale``, then (with ``train_seg = ("seg",)``) the segmentation at ``lr``.
 
-    Twice the rate for the branches (the mini profile; session 20): validation R_coarse 46.9° → 30.8°
-    and 38.3° → 27.7° on seeds 0 and 1, held-out ADD(-S) AUC +1.7 (``scripts/heldout.py``)."""
+    No profile sets it: at 2 on mini, three seeds, a wash over 784 test and held-out instances (ALL
+    ADD-S / ADD(-S) AUC −0.06 / +0.36; session 20, ``results/trials/heldout-s20/``)."""
     tc = cfg.train
     named = [(n, p) for n, p in model.named_parameters() if p.requires_grad]
     if float(tc.object_phase_lr_scale) == 1.0:  # one group, in the model's order (as before the key)

@@ -49,3 +49,12 @@ def test_read_errors(tmp_path):
     rows, sym = heldout.read_errors(tmp_path)
     assert sym == {"bowl": True, "mug": False}
     assert heldout.pooled_scores(rows, sym, ["bowl"])["adds"] == 0.0
+
+
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
+    for argv in (["--run", str(tmp_path)], ["--tag"], ["--bogus", "1"], []):
+        with pytest.raises(SystemExit) as e:
+            heldout.main(argv)
+        assert e.value.code == 2
+        err = capsys.readouterr().err
+        assert err.startswith("heldout: ") and err.count("\n") == 1
