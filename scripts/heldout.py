@@ -1,8 +1,8 @@
 """Score a trained run on held-out renders: independent test scenes of the same synthetic objects.
 
-The mini test split is 50 frames (200 instances), and one training's table moves by ±2 ALL ADD-S
-between test splits (session 20: three trainings scored 80.2 / 75.6 / 76.5 on it and 79.0 / 79.4 /
-77.3 on three other renders' test splits). Choices about training are decided here instead, on
+The mini test split is 50 frames (200 instances), and a comparison of two trainings moves by ±3 ALL
+ADD-S from one such split to another (session 20: the profile's three seeds scored 80.2 / 75.6 / 76.5 on
+it and 78.7 / 79.1 / 77.0 pooled over three other renders' test splits). Choices about training are decided here instead, on
 ``sphpose prepare synthetic --profile P --seed S`` for seeds the training never saw (the same
 meshes and textures, other scenes); the committed test split stays the report's.
 
@@ -19,45 +19,34 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
-
-from sphpose_cli.eval.metrics import vocap_auc_fraction
+from sphpose_cli.eval.scoring import read_errors_csv
+from sphpose_cli.eval.tables import ObjectSpec, ycb_table
 
 ROOT = Path(__file__).resolve().parents[1]
 SPHPOSE = [sys.executable, "-m", "sphpose_cli"]
 
 
-def read_errors(folder: Path) -> tuple[list[dict], dict[str, bool]]:
-    """Per-instance rows of ``errors.csv`` and the symmetric flag per object from ``table_ycb.csv``."""
-    rows = list(csv.DictReader(open(folder / "errors.csv")))
-    sym = {r["object"]: r["symmetric"] == "1" for r in csv.DictReader(open(folder / "table_ycb.csv"))
-           if r["obj_id"]}
-    return rows, sym
+def read_split(folder: Path) -> tuple[list, list]:
+    """A scored split: its ``errors.csv`` (the evaluator's reader) and its objects, with their ADD(-S)
+    symmetry, from the ``table_ycb.csv`` beside it: (ErrorRow list, ObjectSpec list)."""
+    rows = read_errors_csv(folder / "errors.csv")
+    objects = [ObjectSpec(int(r["obj_id"]), r["object"], r["symmetric"] == "1", math.nan)
+               for r in csv.DictReader(open(folder / "table_ycb.csv")) if r["obj_id"]]
+    return rows, objects
 
 
-def pooled_scores(rows: list[dict], sym: dict[str, bool], objects: list[str]) -> dict[str, float]:
-    """ALL ADD-S / ADD(-S) AUC (percent) over ``rows``, and ADD(-S) AUC per object.
-
-    Args:
-        rows: ``errors.csv`` rows (``add_m``, ``adds_m`` metres; empty or ``nan`` / ``inf`` = not found).
-        sym: object name -> symmetric (ADD-S stands for ADD(-S)).
-    """
-    def dist(r: dict, key: str) -> float:
-        try:
-            return float(r[key])
-        except ValueError:
-            return np.inf
-
-    adds = np.array([dist(r, "adds_m") for r in rows])
-    add_s = np.array([dist(r, "adds_m" if sym[r["object"]] else "add_m") for r in rows])
-    out = {"instances": len(rows), "adds": 100 * vocap_auc_fraction(adds), "add_s": 100 * vocap_auc_fraction(add_s)}
-    for name in objects:
-        pick = np.array([r["object"] == name for r in rows], dtype=bool)
-        out[name] = 100 * vocap_auc_fraction(add_s[pick]) if pick.any() else float("nan")
+def split_scores(rows: list, objects: list) -> dict[str, float]:
+    """The evaluator's YCB table over ``rows`` (``eval.tables.ycb_table``), cut to what decides: the
+    instances, ALL ADD-S and ADD(-S) AUC (percent) and ADD(-S) AUC per object name (NaN: no instance)."""
+    table = {r["object"]: r for r in ycb_table(rows, objects)}
+    out = {"instances": table["ALL"]["instances"], "adds": table["ALL"]["auc_adds"],
+           "add_s": table["ALL"]["auc_add_or_s"]}
+    out.update({o.name: table[o.name]["auc_add_or_s"] for o in objects})
     return out
 
 
@@ -95,11 +84,11 @@ def main(argv: list[str]) -> None:
     name = meta["dataset"]["name"]
     if not name.startswith("synthetic-"):
         _fail(f"{run}/run.json: trained on {name!r}, not a synthetic render")
-    profile, objects = name.split("-", 1)[1], meta["dataset"]["names"]
+    profile = name.split("-", 1)[1]
     tag = o["tag"] or ("_".join(s.replace("=", "-") for s in o["set"]) or "default")
     out = run / "heldout" / tag
     sets = [a for s in o["set"] for a in ("--set", s)]
-    table_rows, pooled, sym_all = [], [], {}
+    table_rows, pooled = [], []
     for seed in o["seeds"].split(","):
         data = ROOT / "datasets" / f"synthetic-{profile}-s{seed}"
         if not (data / "test").is_dir():
@@ -113,12 +102,11 @@ def main(argv: list[str]) -> None:
                                       str(preds), "--jobs", o["jobs"]] + sets, check=True)
             subprocess.run(SPHPOSE + ["eval", "--data", str(data), "--predictions", str(preds), "--split", "test",
                                       "--table", "ycb", "--out", str(dst)], check=True, stdout=subprocess.DEVNULL)
-        rows, sym = read_errors(dst)
-        sym_all.update(sym)
+        rows, objects = read_split(dst)
         pooled += rows
-        table_rows.append((f"s{seed}", pooled_scores(rows, sym, objects)))
-    table_rows.append(("pooled", pooled_scores(pooled, sym_all, objects)))
-    cols = ["split", "instances", "adds", "add_s"] + objects
+        table_rows.append((f"s{seed}", split_scores(rows, objects)))
+    table_rows.append(("pooled", split_scores(pooled, objects)))
+    cols = ["split", "instances", "adds", "add_s"] + [o.name for o in objects]
     tmp = out / "heldout.csv.tmp"
     with open(tmp, "w", newline="") as f:
         w = csv.writer(f)

@@ -1,54 +1,61 @@
-"""scripts/heldout.py's pooling of held-out splits: hand-computed AUCs, symmetry and misses."""
+"""scripts/heldout.py: pooling held-out splits with the evaluator's table (hand-computed AUCs,
+ADD vs ADD-S by symmetry, misses), reading a scored split back, and bad input."""
 
-import csv
 import importlib.util
+import math
 from pathlib import Path
 
 import pytest
+
+from sphpose_cli.eval.scoring import ErrorRow, write_errors_csv
+from sphpose_cli.eval.tables import ObjectSpec
 
 _SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "heldout.py"
 _SPEC = importlib.util.spec_from_file_location("heldout", _SCRIPT)
 heldout = importlib.util.module_from_spec(_SPEC)
 _SPEC.loader.exec_module(heldout)
 
+BOWL, MUG, DRILL = (ObjectSpec(1, "bowl", True, math.nan), ObjectSpec(6, "mug", False, math.nan),
+                    ObjectSpec(5, "drill", False, math.nan))
 
-def _row(obj: str, add: str, adds: str) -> dict:
-    return {"object": obj, "add_m": add, "adds_m": adds}
+
+def _row(o: ObjectSpec, add: float, adds: float, im: int = 0) -> ErrorRow:
+    found = math.isfinite(add)
+    return ErrorRow(1, im, o.obj_id, o.name, found, add, adds, 10.0 if found else math.inf, 0.01 if found else math.inf)
 
 
-def test_pooled_scores_by_hand():
+def test_split_scores_by_hand():
     # VOCap (the toolbox's right Riemann sum) = m/n - sum_{j<m} d_(j) / (0.1 n) over the m sorted
     # distances <= 0.1 m: ADD-S 0.02, 0.05, miss -> 2/3 - 0.02/0.3 = 60 %
-    rows = [_row("bowl", "0.08", "0.02"), _row("mug", "0.05", "0.05"), _row("mug", "inf", "inf")]
-    s = heldout.pooled_scores(rows, {"bowl": True, "mug": False}, ["bowl", "mug"])
+    rows = [_row(BOWL, 0.08, 0.02), _row(MUG, 0.05, 0.05, 1), _row(MUG, math.inf, math.inf, 2)]
+    s = heldout.split_scores(rows, [BOWL, MUG])
     assert s["instances"] == 3
     assert s["adds"] == pytest.approx(60.0)
-    # ADD(-S): the bowl's ADD-S (symmetric), the mug's ADD: the same distances here
+    # ADD(-S): the bowl's ADD-S (symmetric; its ADD 0.08 would give 2/3 - 0.05/0.3 = 50 %)
     assert s["add_s"] == pytest.approx(60.0)
     # the mug alone: 0.05 and a miss -> 1/2 - 0 = 50 %
     assert s["mug"] == pytest.approx(50.0)
 
 
-def test_asymmetric_objects_use_add():
+def test_asymmetric_objects_use_add_and_pooling_concatenates():
     # ADD 0.03, 0.09 -> 1 - 0.03/0.2 = 85 %; ADD-S 0.01, 0.04 -> 1 - 0.01/0.2 = 95 %
-    rows = [_row("drill", "0.09", "0.01"), _row("drill", "0.03", "0.04")]
-    s = heldout.pooled_scores(rows, {"drill": False}, ["drill", "bowl"])
+    a, b = [_row(DRILL, 0.09, 0.01)], [_row(DRILL, 0.03, 0.04, 1)]
+    s = heldout.split_scores(a + b, [DRILL, BOWL])
     assert s["adds"] == pytest.approx(95.0)
     assert s["add_s"] == pytest.approx(85.0)
     assert s["drill"] == pytest.approx(85.0)
     assert s["bowl"] != s["bowl"]  # no instance: NaN
 
 
-def test_read_errors(tmp_path):
-    with open(tmp_path / "errors.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["scene_id", "im_id", "obj_id", "object", "found", "add_m", "adds_m", "re_deg", "te_m"])
-        w.writerow([1, 0, 2, "bowl", 0, "inf", "inf", "inf", "inf"])
+def test_read_split_round_trip(tmp_path):
+    rows = [_row(BOWL, math.inf, math.inf), _row(MUG, 0.03, 0.02, 1)]
+    write_errors_csv(tmp_path / "errors.csv", rows)
     (tmp_path / "table_ycb.csv").write_text("object,obj_id,symmetric,instances,auc_adds\nbowl,1,1,1,0.0\n"
-                                             "mug,6,0,0,0.0\nALL,,,1,0.0\n")
-    rows, sym = heldout.read_errors(tmp_path)
-    assert sym == {"bowl": True, "mug": False}
-    assert heldout.pooled_scores(rows, sym, ["bowl"])["adds"] == 0.0
+                                             "mug,6,0,1,0.0\nALL,,,2,0.0\nMEAN,,,2,0.0\n")
+    back, objects = heldout.read_split(tmp_path)
+    assert [(o.obj_id, o.name, o.symmetric) for o in objects] == [(1, "bowl", True), (6, "mug", False)]
+    assert heldout.split_scores(back, objects) == pytest.approx(heldout.split_scores(rows, objects), nan_ok=True)
+    assert heldout.split_scores(back, objects)["bowl"] == 0.0
 
 
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):

@@ -5,8 +5,7 @@
 import csv, sys
 from pathlib import Path
 sys.path.insert(0, 'scripts')
-from heldout import read_errors, pooled_scores
-OBJS = ['bowl', 'foam_brick', 'clamp', 'print_box', 'drill', 'mug']
+from heldout import read_split, split_scores
 T = 'results/trials'
 H = 'results/trials/heldout-s20'
 # run, seed, variant, test-split table (ALL row)
@@ -32,11 +31,11 @@ for run, seed, variant, test in RUNS:
         continue
     row = next(r for r in csv.reader(open(test)) if r and r[0] == "ALL")
     tn, ta, tas = int(row[3]), float(row[4]), float(row[6])
-    rows, sym, per = [], {}, []
+    rows, per = [], []
     for s in (7, 8, 9):
-        r, y = read_errors(Path(f"{H}/{run}/s{s}"))
-        rows += r; sym.update(y); per.append(pooled_scores(r, y, OBJS)["adds"])
-    h = pooled_scores(rows, sym, OBJS)
+        r, objects = read_split(Path(f"{H}/{run}/s{s}"))
+        rows += r; per.append(split_scores(r, objects)["adds"])
+    h = split_scores(rows, objects)
     n = tn + h["instances"]
     # VOCap is an instance mean up to one term (m-th distance / (0.1 n)): weight the two by instances
     allA = (ta * tn + h["adds"] * h["instances"]) / n

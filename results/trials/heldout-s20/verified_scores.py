@@ -8,9 +8,8 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, "scripts")
-from heldout import pooled_scores, read_errors  # noqa: E402
+from heldout import read_split, split_scores  # noqa: E402
 
-OBJS = ["bowl", "foam_brick", "clamp", "print_box", "drill", "mug"]
 H = "results/trials/heldout-s20/verified"
 TESTS = {"ema_s0": "results/demo/verified/table_ycb.csv",  # the demo's training, its committed verified pass
          "ema_s1": "results/trials/readout-mean/seed1_m70_ver/table_ycb.csv",
@@ -21,12 +20,11 @@ for run in ("ema_s0", "ema_s1", "seed2", "ag10os1200_s0", "ag10os1200_s1", "ag10
     test = TESTS.get(run, f"{H}/{run}/test/table_ycb.csv")
     row = next(r for r in csv.reader(open(test)) if r and r[0] == "ALL")
     tn, ta, tas = int(row[3]), float(row[4]), float(row[6])
-    rows, sym = [], {}
+    rows = []
     for s in (7, 8, 9):
-        r, y = read_errors(Path(f"{H}/{run}/s{s}"))
+        r, objects = read_split(Path(f"{H}/{run}/s{s}"))
         rows += r
-        sym.update(y)
-    h = pooled_scores(rows, sym, OBJS)
+    h = split_scores(rows, objects)
     n = tn + h["instances"]
     out.writerow([run, f"{ta:.2f}", f"{tas:.2f}", f"{h['adds']:.2f}", f"{h['add_s']:.2f}",
                   f"{(ta * tn + h['adds'] * h['instances']) / n:.2f}", f"{(tas * tn + h['add_s'] * h['instances']) / n:.2f}"])
