@@ -50,6 +50,30 @@ def split_scores(rows: list, objects: list) -> dict[str, float]:
     return out
 
 
+def with_test_split(test_table: Path, held: Path, seeds=(7, 8, 9)) -> dict[str, float]:
+    """A run's test split beside its held-out splits, as the trial tables report them.
+
+    Args:
+        test_table: the test split's ``table_ycb.csv`` (its ``ALL`` row is read).
+        held: the folder holding one scored split per seed (``s7/``, ...; :func:`read_split`).
+    Returns: ``test_n``, ``test_adds``, ``test_add_s``; the pooled held-out ``heldout_n``,
+        ``heldout_adds``, ``heldout_add_s``; and over all of them ``all_n``, ``all_adds``, ``all_add_s``
+        (percent). VOCap is an instance mean up to one term (the m-th distance / (0.1 n)), so the
+        test split's and the held-out AUC are weighted by their instances.
+    """
+    row = next(r for r in csv.reader(open(test_table)) if r and r[0] == "ALL")
+    tn, ta, tas = int(row[3]), float(row[4]), float(row[6])
+    rows, objects = [], []
+    for seed in seeds:
+        r, objects = read_split(Path(held) / f"s{seed}")
+        rows += r
+    h = split_scores(rows, objects)
+    n = tn + h["instances"]
+    return {"test_n": tn, "test_adds": ta, "test_add_s": tas, "heldout_n": h["instances"], "heldout_adds": h["adds"],
+            "heldout_add_s": h["add_s"], "all_n": n, "all_adds": (ta * tn + h["adds"] * h["instances"]) / n,
+            "all_add_s": (tas * tn + h["add_s"] * h["instances"]) / n}
+
+
 def _fail(msg: str) -> None:
     """One line on stderr, exit code 2 (bad input)."""
     print(f"heldout: {msg}", file=sys.stderr)

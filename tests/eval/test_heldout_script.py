@@ -65,3 +65,20 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
         assert e.value.code == 2
         err = capsys.readouterr().err
         assert err.startswith("heldout: ") and err.count("\n") == 1
+
+
+def test_with_test_split_weights_by_instances(tmp_path):
+    # held out: one split of two mug instances, ADD 0.03 and 0.09 -> ADD(-S) 1 - 0.03/0.2 = 85 %,
+    # ADD-S 0.01 and 0.04 -> 95 %; the test split's ALL row: 2 instances at 60 / 50 %
+    rows = [_row(MUG, 0.09, 0.01), _row(MUG, 0.03, 0.04, 1)]
+    (tmp_path / "s7").mkdir()
+    write_errors_csv(tmp_path / "s7" / "errors.csv", rows)
+    (tmp_path / "s7" / "table_ycb.csv").write_text("object,obj_id,symmetric,instances,auc_adds\nmug,6,0,2,0.0\n")
+    test = tmp_path / "test_table.csv"
+    test.write_text("object,obj_id,symmetric,instances,auc_adds,auc_add,auc_add_or_s,acc_adds_2cm\n"
+                    "mug,6,0,2,60.0,50.0,50.0,0.0\nALL,,,2,60.0,50.0,50.0,0.0\n")
+    w = heldout.with_test_split(test, tmp_path, seeds=(7,))
+    assert (w["test_n"], w["heldout_n"], w["all_n"]) == (2, 2, 4)
+    assert (w["test_adds"], w["test_add_s"]) == (60.0, 50.0)
+    assert w["heldout_adds"] == pytest.approx(95.0) and w["heldout_add_s"] == pytest.approx(85.0)
+    assert w["all_adds"] == pytest.approx(77.5) and w["all_add_s"] == pytest.approx(67.5)

@@ -5,7 +5,7 @@
 import csv, sys
 from pathlib import Path
 sys.path.insert(0, 'scripts')
-from heldout import read_split, split_scores
+from heldout import read_split, split_scores, with_test_split
 T = 'results/trials'
 H = 'results/trials/heldout-s20'
 # run, seed, variant, test-split table (ALL row)
@@ -29,16 +29,8 @@ out.writerow(["run", "seed", "variant", "test_n", "test_adds", "test_add_s", "he
 for run, seed, variant, test in RUNS:
     if not Path(test).exists() or not Path(f"{H}/{run}/s9/errors.csv").exists():
         continue
-    row = next(r for r in csv.reader(open(test)) if r and r[0] == "ALL")
-    tn, ta, tas = int(row[3]), float(row[4]), float(row[6])
-    rows, per = [], []
-    for s in (7, 8, 9):
-        r, objects = read_split(Path(f"{H}/{run}/s{s}"))
-        rows += r; per.append(split_scores(r, objects)["adds"])
-    h = split_scores(rows, objects)
-    n = tn + h["instances"]
-    # VOCap is an instance mean up to one term (m-th distance / (0.1 n)): weight the two by instances
-    allA = (ta * tn + h["adds"] * h["instances"]) / n
-    allB = (tas * tn + h["add_s"] * h["instances"]) / n
-    out.writerow([run, seed, variant, tn, f"{ta:.2f}", f"{tas:.2f}", h["instances"], f"{h['adds']:.2f}", f"{h['add_s']:.2f}",
-                  *[f"{v:.2f}" for v in per], n, f"{allA:.2f}", f"{allB:.2f}"])
+    w = with_test_split(Path(test), Path(f"{H}/{run}"))
+    per = [split_scores(*read_split(Path(f"{H}/{run}/s{s}")))["adds"] for s in (7, 8, 9)]
+    out.writerow([run, seed, variant, w["test_n"], f"{w['test_adds']:.2f}", f"{w['test_add_s']:.2f}", w["heldout_n"],
+                  f"{w['heldout_adds']:.2f}", f"{w['heldout_add_s']:.2f}", *[f"{v:.2f}" for v in per], w["all_n"],
+                  f"{w['all_adds']:.2f}", f"{w['all_add_s']:.2f}"])

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, "scripts")
-from heldout import read_split, split_scores  # noqa: E402
+from heldout import with_test_split  # noqa: E402
 
 H = "results/trials/heldout-s20/verified"
 TESTS = {"ema_s0": "results/demo/verified/table_ycb.csv",  # the demo's training, its committed verified pass
@@ -18,13 +18,6 @@ out = csv.writer(sys.stdout)
 out.writerow(["run", "test_adds", "test_add_s", "heldout_adds", "heldout_add_s", "all_adds", "all_add_s"])
 for run in ("ema_s0", "ema_s1", "seed2", "ag10os1200_s0", "ag10os1200_s1", "ag10os1200_s2"):
     test = TESTS.get(run, f"{H}/{run}/test/table_ycb.csv")
-    row = next(r for r in csv.reader(open(test)) if r and r[0] == "ALL")
-    tn, ta, tas = int(row[3]), float(row[4]), float(row[6])
-    rows = []
-    for s in (7, 8, 9):
-        r, objects = read_split(Path(f"{H}/{run}/s{s}"))
-        rows += r
-    h = split_scores(rows, objects)
-    n = tn + h["instances"]
-    out.writerow([run, f"{ta:.2f}", f"{tas:.2f}", f"{h['adds']:.2f}", f"{h['add_s']:.2f}",
-                  f"{(ta * tn + h['adds'] * h['instances']) / n:.2f}", f"{(tas * tn + h['add_s'] * h['instances']) / n:.2f}"])
+    w = with_test_split(Path(test), Path(f"{H}/{run}"))
+    out.writerow([run] + [f"{w[k]:.2f}" for k in ("test_adds", "test_add_s", "heldout_adds", "heldout_add_s", "all_adds",
+                                                  "all_add_s")])
