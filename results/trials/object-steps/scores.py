@@ -18,10 +18,13 @@ H = "results/trials/object-steps"
 RUNS = [("ema_s0", 0, 1000, "profile", "results/trials/readout-mean/demo_m70/table_ycb.csv", f"{H20}/ema_s0",
          f"{H}/ema_s0/learning_curve.csv"),
         ("ema_s1", 1, 1000, "profile", "results/trials/readout-mean/seed1_m70/table_ycb.csv", f"{H20}/ema_s1",
-         f"{H}/ema_s1/learning_curve.csv")]
+         f"{H}/ema_s1/learning_curve.csv"),
+        ("seed2", 2, 1000, "profile", "results/trials/readout-mean/seed2_m70/table_ycb.csv", f"{H20}/seed2",
+         f"{H}/seed2/learning_curve.csv")]
 for run, seed, steps, variant in (("os500_s0", 0, 500, "train.object_steps=500"),
                                   ("os2000_s0", 0, 2000, "train.object_steps=2000"),
                                   ("os2000_s1", 1, 2000, "train.object_steps=2000"),
+                                  ("os2000_s2", 2, 2000, "train.object_steps=2000"),
                                   ("os2000b32sf2_s0", 0, 2000, "train.object_steps=2000 model.max_train_instances=32 "
                                                                "train.object_seg_frames=2")):
     RUNS.append((run, seed, steps, variant, f"{H}/{run}/test/table_ycb.csv", f"{H}/{run}", f"{H}/{run}/learning_curve.csv"))
