@@ -61,8 +61,8 @@ def with_test_split(test_table: Path, held: Path, seeds=(7, 8, 9)) -> dict[str, 
         (percent). VOCap is an instance mean up to one term (the m-th distance / (0.1 n)), so the
         test split's and the held-out AUC are weighted by their instances.
     """
-    row = next(r for r in csv.reader(open(test_table)) if r and r[0] == "ALL")
-    tn, ta, tas = int(row[3]), float(row[4]), float(row[6])
+    row = next(r for r in csv.DictReader(open(test_table)) if r["object"] == "ALL")
+    tn, ta, tas = int(row["instances"]), float(row["auc_adds"]), float(row["auc_add_or_s"])
     rows, objects = [], []
     for seed in seeds:
         r, objects = read_split(Path(held) / f"s{seed}")

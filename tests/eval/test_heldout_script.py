@@ -75,8 +75,9 @@ def test_with_test_split_weights_by_instances(tmp_path):
     write_errors_csv(tmp_path / "s7" / "errors.csv", rows)
     (tmp_path / "s7" / "table_ycb.csv").write_text("object,obj_id,symmetric,instances,auc_adds\nmug,6,0,2,0.0\n")
     test = tmp_path / "test_table.csv"
-    test.write_text("object,obj_id,symmetric,instances,auc_adds,auc_add,auc_add_or_s,acc_adds_2cm\n"
-                    "mug,6,0,2,60.0,50.0,50.0,0.0\nALL,,,2,60.0,50.0,50.0,0.0\n")
+    # the columns read by name (ALL row: instances, auc_adds, auc_add_or_s), not by position
+    test.write_text("object,auc_add_or_s,obj_id,auc_add,symmetric,instances,auc_adds\n"
+                    "mug,50.0,6,45.0,0,2,60.0\nALL,50.0,,45.0,,2,60.0\n")
     w = heldout.with_test_split(test, tmp_path, seeds=(7,))
     assert (w["test_n"], w["heldout_n"], w["all_n"]) == (2, 2, 4)
     assert (w["test_adds"], w["test_add_s"]) == (60.0, 50.0)

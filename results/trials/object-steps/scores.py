@@ -40,7 +40,7 @@ for run, seed, steps, variant, test, held, curve in RUNS:
     if not Path(f"{held}/s9/errors.csv").exists():
         continue
     w = with_test_split(Path(test), Path(held))
-    v = list(csv.DictReader(open(curve)))[-1] if curve and Path(curve).exists() else {}
+    v = list(csv.DictReader(open(curve)))[-1] if Path(curve).exists() else {}
     val = [f"{float(v[k]):.2f}" if k in v else "" for k in ("train_min", "val_adds_auc", "val_add_s_auc",
                                                             "rot_coarse_med_deg")]
     out.writerow([run, seed, steps, variant, *val] + [w[k] if k.endswith("_n") else f"{w[k]:.2f}" for k in KEYS])
