@@ -6,7 +6,10 @@ Builds the mini network (seed 0, untrained), caches the crops of 100 training fr
 (``model.max_train_instances`` crops a step, as ``engine/object_phase.py``); then a
 ``torch.profiler`` table of 3 object forward/backward passes grouped by input shape.
 
-    OMP_NUM_THREADS=2 .venv/bin/python benchmarks/object_step_profile.py [section.key=value ...]
+    OMP_NUM_THREADS=2 .venv/bin/python benchmarks/object_step_profile.py [--timed N] [--no-profile] [section.key=value ...]
+
+``--timed N`` times N steps instead of 12; ``--no-profile`` skips the profiler's table (to compare
+two trees, run it in each in turn, several times: this machine's speed drifts by ±15 % in minutes).
 
 Needs ``datasets/synthetic-mini`` (``make demo`` renders it).
 """
@@ -29,7 +32,16 @@ from sphpose_cli.model.seg_loss import seg_loss
 WARMUP, TIMED = 3, 12
 
 
-def main(overrides: list[str]) -> None:
+def main(argv: list[str]) -> None:
+    timed, show_profile, overrides = TIMED, True, []
+    args = iter(argv)
+    for a in args:
+        if a == "--timed":
+            timed = int(next(args))
+        elif a == "--no-profile":
+            show_profile = False
+        else:
+            overrides.append(a)
     torch.set_num_threads(2)
     cfg = load_config("mini", overrides=overrides)
     ds = BopDataset("datasets/synthetic-mini")
@@ -47,7 +59,7 @@ def main(overrides: list[str]) -> None:
     rng = np.random.default_rng(0)
     spent = dict.fromkeys(("objects_forward", "objects_forward_backward", "load_frames", "seg_forward",
                            "seg_backward"), 0.0)
-    for step in range(WARMUP + TIMED):
+    for step in range(WARMUP + timed):
         idx, theta = torch.from_numpy(rng.choice(len(cache), bs, replace=False)), torch.zeros(bs)
         t = [time.perf_counter()]
         out = object_phase_losses(model, cache, idx, theta)
@@ -65,7 +77,9 @@ def main(overrides: list[str]) -> None:
         if step >= WARMUP:
             for key, dt in zip(spent, (t[1] - t[0], t[2] - t[0], t[3] - t[2], t[4] - t[3], t[5] - t[4])):
                 spent[key] += dt
-    print("seconds a step: " + ", ".join(f"{k} {v / TIMED:.3f}" for k, v in spent.items()))
+    print("seconds a step: " + ", ".join(f"{k} {v / timed:.3f}" for k, v in spent.items()))
+    if not show_profile:
+        return
     with profile(activities=[ProfilerActivity.CPU], record_shapes=True) as prof:
         for _ in range(3):
             object_phase_losses(model, cache, idx, theta)["loss"].backward()

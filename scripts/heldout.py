@@ -74,6 +74,31 @@ def with_test_split(test_table: Path, held: Path, seeds=(7, 8, 9)) -> dict[str, 
             "all_add_s": (tas * tn + h["add_s"] * h["instances"]) / n}
 
 
+TRIAL_KEYS = ("test_adds", "test_add_s", "heldout_adds", "heldout_add_s", "all_n", "all_adds", "all_add_s")
+
+
+def write_trials(runs, stream=None) -> None:
+    """The trial table of ``runs`` as CSV on ``stream`` (stdout): a row per run whose held-out splits are
+    scored, with its last validation (``train_min``, ALL ADD-S / ADD(-S) AUC, median ``R_coarse`` error).
+
+    Args:
+        runs: tuples ``(run, seed, object_steps, variant, test_table, held_folder, learning_curve)`` (paths
+            as :func:`with_test_split` takes them; a missing learning curve leaves its cells empty).
+    """
+    out = csv.writer(stream or sys.stdout)
+    out.writerow(["run", "seed", "object_steps", "variant", "train_min", "val_adds", "val_add_s",
+                  "val_rot_coarse_deg", *TRIAL_KEYS])
+    for run, seed, steps, variant, test, held, curve in runs:
+        if not (Path(held) / "s9" / "errors.csv").exists():
+            continue
+        w = with_test_split(Path(test), Path(held))
+        v = list(csv.DictReader(open(curve)))[-1] if Path(curve).exists() else {}
+        val = [f"{float(v[k]):.2f}" if k in v else "" for k in ("train_min", "val_adds_auc", "val_add_s_auc",
+                                                                "rot_coarse_med_deg")]
+        out.writerow([run, seed, steps, variant, *val] + [w[k] if k.endswith("_n") else f"{w[k]:.2f}"
+                                                          for k in TRIAL_KEYS])
+
+
 def _fail(msg: str) -> None:
     """One line on stderr, exit code 2 (bad input)."""
     print(f"heldout: {msg}", file=sys.stderr)

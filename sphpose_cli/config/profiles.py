@@ -46,17 +46,18 @@ def _with_recipe(table: dict) -> dict:
 PROFILE_TABLE: dict[str, dict[str, dict]] = {
     # mini: tuned for `make demo` on 2 CPU cores (docs/network.md, "Profiles"): thin full- and
     # half-resolution decoder stages (they dominated the step time), a global object descriptor,
-    # lr 4e-3, the recipe with 1,000 object steps (each with 4 segmentation frames; session 9), then 7 epochs
-    # of 24 steps.
+    # lr 4e-3, the recipe with 1,200 object steps (each with 4 segmentation frames; session 9; 1,000 before
+    # session 22's cheaper steps, the same minutes), then 7 epochs of 24 steps.
     "mini": _with_recipe({
         # the zoom-in crops' boxes moved / resized by up to 5 % in training (session 16)
         "data": dict(workers=1, crop_shift=0.05, crop_scale=0.05),
         "seg": dict(_CPU_SEG, dropout=0.0),
         # L = 4 (tests, ablations)
         # the coarse rotation read out as the probability-weighted mean of the cells within 70° of the
-        # argmax (session 18: +0.5 ALL ADD-S on three trainings)
+        # argmax (session 18: +0.5 ALL ADD-S on three trainings); the nonlinearity on a 16 × 10 × 16
+        # grid, 2 L + 2 betas (session 22: as accurate as 16³ at 62 % of its cost)
         "sphere": dict(lmax=4, proj_channels=16, proj_bandwidth=8, s2_channels=8, so3_channels=(8, 8, 8, 1),
-                       mlp_hidden=64, readout_mean_deg=70.0),
+                       mlp_hidden=64, readout_mean_deg=70.0, act_grid_beta=10),
         # 10×10 grid (100 → 361 → 1,369 vertices), width 32, one layer per group
         "graph": dict(grid_size=10, num_samples=200, hidden_dim=32, layers_per_group=(1, 1, 1), vote_cap=300,
                       vote_seeds=48),
@@ -68,7 +69,7 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         "model": dict(crop_size=16, chamfer_points=200, loss_points=200, sampler="stratified",
                       global_feature=32, mask_depth_band=1.0, crop_classify=True, hypothesis_flips=3,
                       hypothesis_free_space=1.0, rgb_translation="silhouette", hypothesis_fit_points=300),
-        "train": dict(epochs=7, lr=4e-3, warmup_steps=20, val_every=7, object_steps=1000, object_seg_frames=4),
+        "train": dict(epochs=7, lr=4e-3, warmup_steps=20, val_every=7, object_steps=1200, object_seg_frames=4),
         # L = 6 with SO3Norm and a one-cycle schedule (issue #13: 0.45 -> 0.9 NR/R at L = 4 without)
         "mnist": dict(lmax=6, sphere_epochs=30, flat_epochs=5, n_train=500, n_test=200, s2_channels=8,
                       so3_channels=16, sphere_lr=1e-2, sphere_norm=True, sphere_schedule="onecycle"),

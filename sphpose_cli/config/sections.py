@@ -164,6 +164,11 @@ class SphereConfig(Section):
         so3_channels: output channels of the four SO(3) correlations (last is 1: the logits).
         act: grid nonlinearity ("relu", "softplus", "square", "identity").
         act_grid: SO(3) grid size per Euler angle for the nonlinearity (0: 4 * lmax).
+        act_grid_beta: the nonlinearity's grid size in beta alone (ours; 0 = ``act_grid``, the
+            paper's cube). The grid's error is set by alpha and gamma: at L = 4 the ReLU's output
+            on a 16 x 10 x 16 grid is 1.65 % from a 40^3 one's (16^3: 1.44 %, 10^3: 10.4 %), at
+            62 % of the cells and of the two GEMMs' cost (docs/network.md, session 22). At least
+            2 lmax + 2 (the exact linear round trip).
         norm: an equivariant :class:`~sphpose_cli.model.sphere.layers.SO3Norm` after the S2 and
             every hidden SO(3) correlation (ours, issue #13: the rotated-MNIST finding; off = the
             paper's stack).
@@ -186,6 +191,7 @@ class SphereConfig(Section):
     so3_channels: tuple[int, ...] = field(default=(32, 32, 32, 1))
     act: str = "relu"
     act_grid: int = 0
+    act_grid_beta: int = 0
     norm: bool = False
     mlp_hidden: int = 256
     max_dense_logits: int = 1 << 24
@@ -208,6 +214,8 @@ class SphereConfig(Section):
             raise check.bad(self.key("so3_channels"), "must end with 1 (the logit channel)", self.so3_channels)
         check.one_of(self.key("act"), self.act, SPHERE_ACTS)
         check.at_least(self.key("act_grid"), self.act_grid, 0)
+        if self.act_grid_beta:
+            check.at_least(self.key("act_grid_beta"), self.act_grid_beta, 2 * self.lmax + 2)
         check.flag(self.key("norm"), self.norm)
         check.positive(self.key("mlp_hidden"), self.mlp_hidden, integer=True)
         check.positive(self.key("max_dense_logits"), self.max_dense_logits, integer=True)
@@ -216,6 +224,11 @@ class SphereConfig(Section):
     def act_grid_size(self) -> int:
         """Grid size per Euler angle of the nonlinearity (>= 2 lmax + 2)."""
         return self.act_grid if self.act_grid else max(4 * self.lmax, 2 * self.lmax + 2)
+
+    @property
+    def act_grid_beta_size(self) -> int:
+        """The nonlinearity's grid size in beta (``act_grid_beta`` or :attr:`act_grid_size`)."""
+        return self.act_grid_beta or self.act_grid_size
 
 
 @dataclass(frozen=True)

@@ -150,7 +150,7 @@ def object_phase_losses(model, cache: CropCache, idx: torch.Tensor, theta: torch
         x = torch.cat([x, *crop_points(x, cached, K, z_ref, model.diam[cls - 1], R_ray)], 1)
     x, R, t = roll_about_ray(x, R_ray, cache.R[idx].to(dev), cache.t[idx].to(dev), theta.to(dev), zoom)
     x, extra = x[:, :n_x], x[:, n_x:]
-    taps, crop = model.zoom_stage(x)
+    taps, crop = model.zoom_stage(x, 0)  # no graph here: no stride-2 map
     out = model.coarse_stage(crop, boxes, K, cls, z_ref)
     if model.field is not None:
         out.update(field=model.field(taps[0], x.shape[-1]), field_pts=roll_vectors(extra[:, :3], theta.to(dev)),

@@ -154,9 +154,10 @@ class PoseNet(nn.Module):
             geo["boxes"] = jitter_boxes(geo["boxes"], d.crop_shift, d.crop_scale, torch.rand(len(objs), 3))
         b_idx, cls, boxes, Kn, diam, z_ref = (geo[k] for k in ("b", "cls", "boxes", "K", "diam", "z_ref"))
         own = torch.arange(len(objs), device=logits.device)
+        n = len(objs) if n_graph is None else min(int(n_graph), len(objs))
         if self.zoom is not None:
             x_zoom = self.object_crops(geo, rgb, depth_np if use_d else None)
-            taps, crop = self.zoom_stage(x_zoom)
+            taps, crop = self.zoom_stage(x_zoom, n if self.use_graph_stage else 0)
             tap_idx, tap_boxes = own, boxes
         else:
             crop = torch.cat([crop_maps(seg_out["feat"], b_idx, boxes, m.crop_size, (H, W)),
@@ -170,7 +171,6 @@ class PoseNet(nn.Module):
         tick("spherical")
         if not self.use_graph_stage:
             return out
-        n = len(objs) if n_graph is None else min(int(n_graph), len(objs))
         g_out = _first(out, n, per_object_taps=self.zoom is not None)
         graphs = [build_graph_input(o["mask"], K[o["b"]].detach().cpu().double().numpy(),
                                     depth_np[o["b"]] if use_d else None, self.meta.mean_depth_m,
@@ -204,12 +204,12 @@ class PoseNet(nn.Module):
         """(N, J) the class head's probabilities for N candidate objects (dicts: b, cls, mask;
         ``cls`` sets the diameter the crop's depth is scaled by); ``depth_np`` (B, H, W) or None."""
         geo = object_geometry(objs, K, depth_np, self.diam, self.cfg.model.crop_margin, rgb, self._needs_z_ref)
-        return self.classifier(self.zoom_stage(self.object_crops(geo, rgb, depth_np))[1]).softmax(-1).cpu().numpy()
+        return self.classifier(self.zoom_stage(self.object_crops(geo, rgb, depth_np), 0)[1]).softmax(-1).cpu().numpy()
 
-    def zoom_stage(self, x: torch.Tensor) -> tuple[list[torch.Tensor], torch.Tensor]:
-        """Object CNN over zoom-in crops ``x`` (N, 6, Z, Z) (``model/zoom.py``) → (its maps, the
-        rotation head's input: the stride-4 map ⊕ the crop's mask averaged to that size)."""
-        taps = self.zoom(x)
+    def zoom_stage(self, x: torch.Tensor, n_fine: int | None = None) -> tuple[list[torch.Tensor], torch.Tensor]:
+        """Object CNN over zoom-in crops ``x`` (N, 6, Z, Z) (``model/zoom.py``; ``n_fine`` as there) → (its
+        maps, the rotation head's input: the stride-4 map ⊕ the crop's mask averaged to that size)."""
+        taps = self.zoom(x, n_fine)
         mask = F.adaptive_avg_pool2d(x[:, 3:4], taps[0].shape[-2:])
         return taps, torch.cat([taps[0], mask], 1)
 
@@ -394,7 +394,7 @@ def _first(out: dict, n: int, per_object_taps: bool) -> dict:
 
 
 def build_model(cfg: Config, meta: DatasetMeta) -> PoseNet:
-    """The network of ``cfg`` for the objects of ``meta`` (sets ``cfg.data.image_size``)."""
+    """The network of ``cfg`` for ``meta``'s objects (sets ``cfg.data.image_size``), weights channels-last."""
     if cfg.data.image_size is None:
         cfg.data.image_size = tuple(meta.image_size)
-    return PoseNet(cfg, meta)
+    return PoseNet(cfg, meta).to(memory_format=torch.channels_last)  # oneDNN's faster NHWC path (session 22)

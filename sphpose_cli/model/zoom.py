@@ -59,7 +59,7 @@ def _conv(c_in: int, c_out: int, k: int = 3, stride: int = 1) -> nn.Sequential:
 class ZoomCNN(nn.Module):
     """A small U-Net over zoom-in crops: encoder at strides 2, 4, 8, decoder back to 4 and 2.
 
-    ``forward(x (N, 6, Z, Z)) -> [f4 (N, w2, Z/4, Z/4), f2 (N, w1, Z/2, Z/2)]``: ``f4`` feeds the
+    ``forward(x (N, 6, Z, Z)) -> [f4 (N, w2, Z/4, Z/4), f2 (n, w1, Z/2, Z/2)]``: ``f4`` feeds the
     rotation head (with the mask appended) and both feed the graph's vertex look-ups. The
     stride-8 stage gives every stride-4 cell the whole crop as context; the decoder fuses each
     skip with a 1×1 convolution before its 3×3 one (the step time is dominated by convolutions
@@ -80,10 +80,18 @@ class ZoomCNN(nn.Module):
         self.d2 = nn.Sequential(_conv(w2 + w1, w1, k=1), _conv(w1, w1))
         self.channels = [w2, w1]
 
-    def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
+    def forward(self, x: torch.Tensor, n_fine: int | None = None) -> list[torch.Tensor]:
+        """``n_fine``: the stride-2 map of the first this many crops only (None: all; 0: none,
+        ``[d4]`` alone). Only the graph reads it, and it runs on a few objects a training step
+        (``model.max_graph_instances``; in training the stage's batch statistics are then theirs)
+        and on none in the object phase: the stage was a third of the CNN's forward at 64 crops
+        (52 → 36 ms without it, session 22)."""
         e2 = self.e2(x)
         e4 = self.e4(e2)
         e8 = self.e8(e4)
         d4 = self.d4(torch.cat([F.interpolate(e8, size=e4.shape[-2:], mode="bilinear", align_corners=False), e4], 1))
-        d2 = self.d2(torch.cat([F.interpolate(d4, size=e2.shape[-2:], mode="bilinear", align_corners=False), e2], 1))
-        return [d4, d2]
+        n = x.shape[0] if n_fine is None else min(int(n_fine), x.shape[0])
+        if n == 0:
+            return [d4]
+        up = F.interpolate(d4[:n], size=e2.shape[-2:], mode="bilinear", align_corners=False)
+        return [d4, self.d2(torch.cat([up, e2[:n]], 1))]

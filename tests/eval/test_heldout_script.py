@@ -83,3 +83,34 @@ def test_with_test_split_weights_by_instances(tmp_path):
     assert (w["test_adds"], w["test_add_s"]) == (60.0, 50.0)
     assert w["heldout_adds"] == pytest.approx(95.0) and w["heldout_add_s"] == pytest.approx(85.0)
     assert w["all_adds"] == pytest.approx(77.5) and w["all_add_s"] == pytest.approx(67.5)
+
+
+def test_write_trials_rows_skip_unscored_runs_and_read_the_last_validation(tmp_path):
+    import csv
+    import io
+
+    rows = [_row(MUG, 0.09, 0.01), _row(MUG, 0.03, 0.04, 1)]   # ADD(-S) 85 %, ADD-S 95 % (as above)
+    for s in ("s7", "s8", "s9"):
+        (tmp_path / "a" / s).mkdir(parents=True)
+        write_errors_csv(tmp_path / "a" / s / "errors.csv", rows)
+        (tmp_path / "a" / s / "table_ycb.csv").write_text("object,obj_id,symmetric,instances,auc_adds\nmug,6,0,2,0.0\n")
+    (tmp_path / "b" / "s7").mkdir(parents=True)              # s8 / s9 not scored yet: no row
+    test = tmp_path / "test_table.csv"
+    test.write_text("object,obj_id,symmetric,instances,auc_adds,auc_add_or_s\nALL,,,2,60.0,50.0\n")
+    curve = tmp_path / "curve.csv"
+    curve.write_text("train_min,val_adds_auc,val_add_s_auc,rot_coarse_med_deg\n1.0,2,3,4\n12.345,70.5,60.25,33.333\n")
+    out = io.StringIO()
+    heldout.write_trials([("a", 0, 100, "x", test, tmp_path / "a", curve),
+                          ("b", 1, 100, "x", test, tmp_path / "b", curve),
+                          ("c", 2, 200, "y", test, tmp_path / "a", tmp_path / "none.csv")], out)
+    got = list(csv.DictReader(io.StringIO(out.getvalue())))
+    assert [r["run"] for r in got] == ["a", "c"]
+    a, c = got
+    assert (a["train_min"], a["val_adds"], a["val_add_s"], a["val_rot_coarse_deg"]) == ("12.35", "70.50", "60.25", "33.33")
+    assert c["train_min"] == "" and c["object_steps"] == "200"
+    # held out: the two instances three times; VOCap (YCB toolbox) over the sorted distances, each step
+    # at the accuracy where it ends: ADD-S 0.01 x3, 0.04 x3 -> (0.01/6 + 0.03 * 4/6 + 0.06) / 0.1 = 81.67 %,
+    # ADD 0.03 x3, 0.09 x3 -> (0.03/6 + 0.06 * 4/6 + 0.01) / 0.1 = 55 %; with the test split's 2 at 60 / 50:
+    # (120 + 490) / 8 = 76.25, (100 + 330) / 8 = 53.75
+    assert (a["all_n"], a["heldout_adds"], a["heldout_add_s"]) == ("8", "81.67", "55.00")
+    assert (a["all_adds"], a["all_add_s"]) == ("76.25", "53.75")

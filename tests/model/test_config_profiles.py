@@ -38,8 +38,9 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: Before model.rgb_translation and model.hypothesis_fit_points (session 17): mini 6fb4299264b2, small
 #: f044fcbb7dce, paper 3efb088df36e. Before sphere.readout_mean_deg (session 18): mini 6ae07c3d2eaa, small
 #: 00ca6fd07c4f, paper 7d317fcac312. Before train.object_phase_lr_scale (session 20): mini c6b844128e5e,
-#: small 9bd0794afa73, paper 379e9339b785.
-HASHES = {"mini": "1aa26562b43c", "small": "11578d9a28e4", "paper": "3e510a7d4949"}
+#: small 9bd0794afa73, paper 379e9339b785. Before sphere.act_grid_beta (session 22): mini 1aa26562b43c,
+#: small 11578d9a28e4, paper 3e510a7d4949.
+HASHES = {"mini": "75c7d7b5168d", "small": "272f7326d25b", "paper": "93f995657d8a"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
@@ -54,8 +55,9 @@ HASHES = {"mini": "1aa26562b43c", "small": "11578d9a28e4", "paper": "3e510a7d494
 #: before data.crop_shift / crop_scale: mini 042ca9861bf2, small eeadbdb3645a, paper 24b9eb0ea840;
 #: before model.rgb_translation and model.hypothesis_fit_points: mini 56b6481754f8, small 4912cb6a6d74,
 #: paper 3efb088df36e; before sphere.readout_mean_deg: mini db6321b3df1d, small 695ae1d04571, paper 7d317fcac312;
-#: before train.object_phase_lr_scale: mini 015d9ae18bbe, small 61c4716d2e48, paper 379e9339b785)
-OLD_HASHES = {"mini": "c67c0a987f94", "small": "056526796f9f", "paper": "3e510a7d4949"}
+#: before train.object_phase_lr_scale: mini 015d9ae18bbe, small 61c4716d2e48, paper 379e9339b785;
+#: before sphere.act_grid_beta: mini c67c0a987f94, small 056526796f9f, paper 3e510a7d4949)
+OLD_HASHES = {"mini": "4ccf956965a6", "small": "9562a28cfe5d", "paper": "93f995657d8a"}
 
 
 #: the CPU profiles' training recipe (issue #13): zoom-in crops of the image through an object CNN,
@@ -70,7 +72,7 @@ _RECIPE = {"data.inplane_rot_deg": 180.0, "sphere.norm": True, "model.crop_input
            # ICP against the camera-facing model points, coarse to fine (session 11); the translation fitted
            # to the depth where no ICP follows (session 14)
            "graph.icp_visible": True, "graph.icp_start_corr_m": 0.05, "model.t_align": "surface"}
-MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 1000, "train.object_seg_frames": 4,
+MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 1200, "train.object_seg_frames": 4,
                "train.epochs": 7, "train.val_every": 7,
                # the verification's half-turned candidates and free space (session 13; inference keys)
                "model.hypothesis_flips": 3, "model.hypothesis_free_space": 1.0,
@@ -79,7 +81,9 @@ MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 100
                # without depth, the translation refitted to the mask (session 17; inference key)
                "model.rgb_translation": "silhouette", "model.hypothesis_fit_points": 300,
                # the coarse rotation as the local mean of the grid's probabilities (session 18; inference key)
-               "sphere.readout_mean_deg": 70.0}
+               "sphere.readout_mean_deg": 70.0,
+               # the nonlinearity's grid 16 x 10 x 16 (session 22)
+               "sphere.act_grid_beta": 10}
 SMALL_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 2000, "train.object_seg_frames": 8,
                 "train.epochs": 13,
                 "train.lr": 0.004, "train.seg_frames": 8, "train.val_every": 0,
@@ -126,7 +130,9 @@ NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.h
               # the coarse rotation's sub-cell read-out (session 18; 0 = the argmax cell, the paper's)
               "sphere.readout_mean_deg": 0.0,
               # the object phase's rate for the object branches (session 20; 1 = train.lr)
-              "train.object_phase_lr_scale": 1.0}
+              "train.object_phase_lr_scale": 1.0,
+              # the nonlinearity's grid size in beta (session 22; 0 = act_grid, the paper's cube)
+              "sphere.act_grid_beta": 0}
 #: deliberate changes of the CPU profiles since the golden (issue #13: the training recipe that
 #: learns poses in the demo's budget; docs/network.md, "What our own choices bought")
 PROFILE_CHANGES = {"mini": MINI_RECIPE, "small": SMALL_RECIPE, "paper": {}}

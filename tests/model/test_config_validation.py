@@ -54,6 +54,7 @@ def test_each_rule_gives_one_line_naming_the_key(text, message):
     (["graph.num_unpool=1"], "graph.layers_per_group", "must be 2 integers"),
     (["sphere.lmax=8", "sphere.proj_bandwidth=8"], "sphere.proj_bandwidth", "must be >= 9"),
     (["sphere.so3_channels=8,8"], "sphere.so3_channels", "must end with 1"),
+    (["sphere.act_grid_beta=8"], "sphere.act_grid_beta", "must be >= 10"),   # mini: 2 lmax + 2
     (["graph.pnp_max_depth_ratio=0.5"], "graph.pnp_max_depth_ratio", "must be >= 1"),
 ])
 def test_rules_between_fields(overrides, key, rule):

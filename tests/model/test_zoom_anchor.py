@@ -279,3 +279,37 @@ def test_training_crops_jitter_their_boxes_and_inference_crops_do_not(tiny):
     assert bool(((moved[:, :2] - own[:, :2]).abs() <= 0.1 * side[:, None] + 1e-4).all())
     assert bool(((moved[:, 2] / side - 1).abs() <= 0.2 + 1e-6).all())
     assert float((moved - own).abs().max()) > 0.1
+
+
+def test_object_cnn_computes_the_fine_map_of_the_first_crops_only():
+    """``n_fine``: the stride-2 map of the graph's objects only (eval mode: the same values as
+    the whole batch's first rows); 0 gives the stride-4 map alone and trains nothing of the rest."""
+    torch.manual_seed(0)
+    cnn = ZoomCNN((4, 6, 8)).eval()
+    x = torch.randn(5, ZOOM_CHANNELS, 16, 16)
+    full, part, none = cnn(x), cnn(x, 2), cnn(x, 0)
+    assert [t.shape[0] for t in full] == [5, 5] and [t.shape[0] for t in part] == [5, 2] and len(none) == 1
+    torch.testing.assert_close(part[0], full[0])
+    torch.testing.assert_close(part[1], full[1][:2])
+    torch.testing.assert_close(none[0], full[0])
+    cnn.train()
+    cnn(x, 0)[0].sum().backward()
+    assert all(p.grad is None for p in cnn.d2.parameters())
+    assert all(p.grad is not None for p in cnn.d4.parameters())
+
+
+def test_conv_weights_are_channels_last_and_their_values_load_into_any_layout(tiny):
+    """build_model keeps convolution weights channels-last (oneDNN's faster CPU path); a state
+    dict moves between that layout and the default one with the same outputs."""
+    torch.manual_seed(0)
+    cfg = tiny.config(*ZOOM)
+    net = build_model(cfg, tiny.meta()).eval()
+    convs = [m.weight for m in net.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert convs and all(w.is_contiguous(memory_format=torch.channels_last) for w in convs)
+    plain = build_model(cfg, tiny.meta()).to(memory_format=torch.contiguous_format).eval()
+    plain.load_state_dict(net.state_dict())
+    x = torch.randn(3, ZOOM_CHANNELS, 16, 16)
+    with torch.no_grad():
+        a, b = net.zoom_stage(x), plain.zoom_stage(x)
+        torch.testing.assert_close(a[1], b[1], rtol=1e-5, atol=1e-5)
+        torch.testing.assert_close(net.rot_head(a[1])["coeffs"], plain.rot_head(b[1])["coeffs"], rtol=1e-4, atol=1e-4)

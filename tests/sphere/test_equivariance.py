@@ -105,3 +105,45 @@ def test_relu_stack_exact_for_grid_symmetries_approximate_otherwise():
     assert _rel(stack(rotate_s2(f, Qy, L))[0], rotate_so3(out, Qy, L)) < 1e-4
     Q = o3.rand_matrix()
     assert _rel(stack(rotate_s2(f, Q, L))[0], rotate_so3(out, Q, L)) < 0.1  # aliasing of ReLU
+
+
+def test_relu_scale_applied_to_coefficients_equals_the_scaled_grid():
+    """normalize2mom's constant (sqrt 2 for ReLU) moved past the linear quadrature: the same
+    output and grid values as scaling the grid."""
+    act = SO3Act(L, 4 * L, "relu")
+    F = torch.randn(3, 2, so3_dim(L))
+    grid = act.grid.to_grid(F)
+    want_g = act.act(grid)                         # e3nn's normalize2mom(relu) on the grid
+    out, g = act(F, return_grid=True)
+    assert abs(act._cst - math.sqrt(2)) < 1e-2   # e3nn's sampled estimate of sqrt 2
+    assert _rel(g, want_g) < 1e-6 and _rel(out, act.grid.from_grid(want_g)) < 1e-6
+    assert _rel(act(F), out) < 1e-7
+
+
+@pytest.mark.parametrize("n_beta", [2 * L + 2, 12])
+def test_anisotropic_activation_grid(n_beta):
+    """sphere.act_grid_beta: a (n, n_beta, n) grid keeps the exact linear round trip (n_beta >=
+    2L + 2) and the exact equivariance under rotations about y that permute its alphas."""
+    n = 4 * L
+    F = torch.randn(2, 3, so3_dim(L), dtype=torch.float64)
+    lin = SO3Act(L, n, "identity", n_beta)
+    lin.grid = SO3Fourier(L, n, n_beta, n, dtype=torch.float64)
+    assert lin.grid.to_grid(F).shape == (2, 3, n, n_beta, n)
+    assert _rel(lin(F), F) < 1e-10
+    stack = SphereStack(2, 4, (4, 4, 1), L, act_grid=n, act="relu", act_grid_beta=n_beta)
+    f = torch.randn(2, 2, (L + 1) ** 2)
+    out, hidden = stack(f)
+    assert hidden.shape == (2, 4, n, n_beta, n)
+    Qy = o3.matrix_y(torch.tensor(2 * math.pi * 5 / n))
+    assert _rel(stack(rotate_s2(f, Qy, L))[0], rotate_so3(out, Qy, L)) < 1e-4
+
+
+def test_stack_returns_the_last_nonlinearitys_grid():
+    stack = SphereStack(2, 4, (4, 3, 1), L, act_grid=3 * L, act="relu")
+    f = torch.randn(2, 2, (L + 1) ** 2)
+    out, hidden = stack(f)
+    F = stack.convs[0](stack.acts[0](stack.norms[0](stack.s2(f))))
+    F = stack.convs[1](stack.acts[1](stack.norms[1](F)))
+    F, want = stack.acts[2](stack.norms[2](F), return_grid=True)
+    assert len(stack.acts) == 3 and hidden.shape == (2, 3, 3 * L, 3 * L, 3 * L)
+    assert _rel(hidden, want) < 1e-6 and _rel(out, stack.convs[2](F)) < 1e-6

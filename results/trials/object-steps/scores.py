@@ -5,12 +5,10 @@ The 1,000-step rows are the profile's trainings, scored in session 20 (``../held
 
     PYTHONPATH=. .venv/bin/python results/trials/object-steps/scores.py > results/trials/object-steps/scores.csv
 """
-import csv
 import sys
-from pathlib import Path
 
 sys.path.insert(0, "scripts")
-from heldout import with_test_split  # noqa: E402
+from heldout import write_trials  # noqa: E402
 
 H20 = "results/trials/heldout-s20"
 H = "results/trials/object-steps"
@@ -33,14 +31,4 @@ RUNS += [("ema_s0", 0, 1000, "profile, verified", "results/demo/verified/table_y
           f"{H}/ema_s0/learning_curve.csv"),
          ("os2000_s0", 0, 2000, "train.object_steps=2000, verified", f"{H}/os2000_s0/verified/test/table_ycb.csv",
           f"{H}/os2000_s0/verified", f"{H}/os2000_s0/learning_curve.csv")]
-out = csv.writer(sys.stdout)
-KEYS = ("test_adds", "test_add_s", "heldout_adds", "heldout_add_s", "all_n", "all_adds", "all_add_s")
-out.writerow(["run", "seed", "object_steps", "variant", "train_min", "val_adds", "val_add_s", "val_rot_coarse_deg", *KEYS])
-for run, seed, steps, variant, test, held, curve in RUNS:
-    if not Path(f"{held}/s9/errors.csv").exists():
-        continue
-    w = with_test_split(Path(test), Path(held))
-    v = list(csv.DictReader(open(curve)))[-1] if Path(curve).exists() else {}
-    val = [f"{float(v[k]):.2f}" if k in v else "" for k in ("train_min", "val_adds_auc", "val_add_s_auc",
-                                                            "rot_coarse_med_deg")]
-    out.writerow([run, seed, steps, variant, *val] + [w[k] if k.endswith("_n") else f"{w[k]:.2f}" for k in KEYS])
+write_trials(RUNS)

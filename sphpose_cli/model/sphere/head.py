@@ -38,26 +38,30 @@ class SphereStack(nn.Module):
     """One S2 correlation + SO(3) correlations, a grid nonlinearity after each but the last.
 
     ``forward(f (B, C_in, (L+1)^2)) -> (F (B, C_last, so3_dim), hidden)`` where ``hidden`` is the
-    last nonlinearity's grid values (B, C_hidden, n, n, n) (Euler order alpha, beta, gamma).
-    ``norm``: an equivariant :class:`SO3Norm` before every nonlinearity (``sphere.norm``).
+    last nonlinearity's grid values (B, C_hidden, n, n_beta, n) (Euler order alpha, beta, gamma).
+    ``norm``: an equivariant :class:`SO3Norm` before every nonlinearity (``sphere.norm``);
+    ``act_grid_beta``: the nonlinearities' grid size in beta (None: ``act_grid``).
     """
 
     def __init__(self, c_in: int, s2_channels: int, so3_channels: tuple[int, ...], L: int,
-                 act_grid: int, act: str = "relu", norm: bool = False):
+                 act_grid: int, act: str = "relu", norm: bool = False, act_grid_beta: int | None = None):
         super().__init__()
         self.s2 = S2Conv(c_in, s2_channels, L)
         chans = (s2_channels,) + tuple(so3_channels)
         self.convs = nn.ModuleList(SO3Conv(a, b, L) for a, b in zip(chans[:-1], chans[1:]))
-        self.acts = nn.ModuleList(SO3Act(L, act_grid, act) for _ in range(len(so3_channels)))
+        self.acts = nn.ModuleList(SO3Act(L, act_grid, act, act_grid_beta) for _ in range(len(so3_channels)))
         self.norms = nn.ModuleList(SO3Norm(c) if norm else nn.Identity() for c in chans[:-1])
         self.hidden_channels = chans[-2]
 
     def forward(self, f: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        F, hidden = self.acts[0](self.norms[0](self.s2(f)), return_grid=True)
+        hidden, last = None, len(self.acts) - 1  # only the last nonlinearity's grid is returned
+        F = self.acts[0](self.norms[0](self.s2(f)), return_grid=last == 0)
         for i, conv in enumerate(self.convs):
+            if i == last:
+                F, hidden = F
             F = conv(F)
             if i + 1 < len(self.convs):
-                F, hidden = self.acts[i + 1](self.norms[i + 1](F), return_grid=True)
+                F = self.acts[i + 1](self.norms[i + 1](F), return_grid=i + 1 == last)
         return F, hidden
 
 
@@ -70,7 +74,7 @@ class SphericalHead(nn.Module):
         self.proj = HemisphereProjection(in_channels, cfg.proj_channels, cfg.lmax, cfg.proj_bandwidth,
                                          cfg.proj_radius)
         self.stack = SphereStack(cfg.proj_channels, cfg.s2_channels, cfg.so3_channels, cfg.lmax,
-                                 cfg.act_grid_size, cfg.act, cfg.norm)
+                                 cfg.act_grid_size, cfg.act, cfg.norm, cfg.act_grid_beta_size)
         self.out_grid = SO3Fourier(cfg.lmax, self.G, self.G, self.G)
         self._readout_cache: tuple | None = None
         self.out_channels = self.stack.hidden_channels

@@ -155,18 +155,26 @@ class SO3Act(nn.Module):
     Exactly equivariant for rotations that permute the grid (about y by multiples of
     ``2 pi / n``) and for polynomial activations on a fine enough grid; approximately otherwise.
     Args:
-        L: bandwidth; n: grid size per Euler angle (``>= 2L + 2`` for an exact linear round trip).
+        L: bandwidth; n: grid size per Euler angle (``>= 2L + 2`` for an exact linear round trip);
+        n_beta: the grid's size in beta (None: ``n``; ``>= 2L + 2`` too).
     """
 
-    def __init__(self, L: int, n: int, act: str = "relu"):
+    def __init__(self, L: int, n: int, act: str = "relu", n_beta: int | None = None):
         super().__init__()
-        self.grid = SO3Fourier(L, n, n, n)
+        self.grid = SO3Fourier(L, n, n_beta or n, n)
         self.act = activation(act)
+        # normalize2mom's constant factor, applied to the coefficients (``from_grid`` is linear)
+        # rather than to the grid's B C n^3 values, forward and backward
+        scaled = not getattr(self.act, "_is_id", True)
+        self._f, self._cst = (self.act.f, float(self.act.cst)) if scaled else (self.act, 1.0)
 
     def forward(self, F: torch.Tensor, return_grid: bool = False):
-        """(B, C, so3_dim) -> (B, C, so3_dim) [, grid values (B, C, n, n, n) after the act]."""
-        g = self.act(self.grid.to_grid(F))
+        """(B, C, so3_dim) -> (B, C, so3_dim) [, grid values (B, C, n, n_beta, n) after the act]."""
+        g = self._f(self.grid.to_grid(F))
         out = self.grid.from_grid(g)
+        if self._cst != 1.0:
+            out = out * self._cst
+            g = g * self._cst if return_grid else g
         return (out, g) if return_grid else out
 
 

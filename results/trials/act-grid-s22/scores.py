@@ -1,0 +1,26 @@
+"""Session 22's cheaper object steps (the object CNN's stride-2 stage only for the graph's objects,
+channels-last convolution weights, the ReLU's constant on the coefficients, and the SO(3)
+nonlinearity on a 16 x 10 x 16 grid, ``sphere.act_grid_beta=10``) with the saved time spent on object
+steps: ALL ADD-S / ADD(-S) AUC on the test split, pooled over the held-out renders s7, s8, s9, and
+over all 784 instances, beside the profile's 1,000-step trainings of sessions 20-21 (README.md).
+
+    PYTHONPATH=. .venv/bin/python results/trials/act-grid-s22/scores.py > results/trials/act-grid-s22/scores.csv
+"""
+import sys
+
+sys.path.insert(0, "scripts")
+from heldout import write_trials  # noqa: E402
+
+H20, H21, H = "results/trials/heldout-s20", "results/trials/object-steps", "results/trials/act-grid-s22"
+# (run, seed, object steps, variant, test-split table, folder holding s7, s8, s9, learning curve)
+RUNS = [("ema_s0", 0, 1000, "profile (session 20)", "results/trials/readout-mean/demo_m70/table_ycb.csv",
+         f"{H20}/ema_s0", f"{H21}/ema_s0/learning_curve.csv"),
+        ("ema_s1", 1, 1000, "profile (session 20)", "results/trials/readout-mean/seed1_m70/table_ycb.csv",
+         f"{H20}/ema_s1", f"{H21}/ema_s1/learning_curve.csv"),
+        ("seed2", 2, 1000, "profile (session 20)", "results/trials/readout-mean/seed2_m70/table_ycb.csv",
+         f"{H20}/seed2", f"{H21}/seed2/learning_curve.csv")]
+for run, seed, steps in (("b10os1200_s0", 0, 1200), ("b10os1200_s1", 1, 1200), ("b10os1200_s2", 2, 1200),
+                         ("b10os1300_s0", 0, 1300)):
+    RUNS.append((run, seed, steps, f"session 22 code, sphere.act_grid_beta=10 train.object_steps={steps}",
+                 f"{H}/{run}/test/table_ycb.csv", f"{H}/{run}", f"{H}/{run}/learning_curve.csv"))
+write_trials(RUNS)
