@@ -2,7 +2,8 @@
 channels-last convolution weights, the ReLU's constant on the coefficients, and the SO(3)
 nonlinearity on a 16 x 10 x 16 grid, ``sphere.act_grid_beta=10``) with the saved time spent on object
 steps: ALL ADD-S / ADD(-S) AUC on the test split, pooled over the held-out renders s7, s8, s9, and
-over all 784 instances, beside the profile's 1,000-step trainings of sessions 20-21 (README.md).
+over all 784 instances, beside the profile's 1,000-step trainings of sessions 20-21 (README.md); then
+the verified passes of both.
 
     PYTHONPATH=. .venv/bin/python results/trials/act-grid-s22/scores.py > results/trials/act-grid-s22/scores.csv
 """
@@ -23,4 +24,13 @@ for run, seed, steps in (("b10os1200_s0", 0, 1200), ("b10os1200_s1", 1, 1200), (
                          ("b10os1300_s0", 0, 1300)):
     RUNS.append((run, seed, steps, f"session 22 code, sphere.act_grid_beta=10 train.object_steps={steps}",
                  f"{H}/{run}/test/table_ycb.csv", f"{H}/{run}", f"{H}/{run}/learning_curve.csv"))
+# the verified pass (--set model.hypotheses=10 --set model.icp=true) of each
+V20 = {"ema_s0": f"{H20}/verified/ema_s0/test/table_ycb.csv",
+       "ema_s1": "results/trials/readout-mean/seed1_m70_ver/table_ycb.csv",
+       "seed2": "results/trials/readout-mean/seed2_m70_ver/table_ycb.csv"}
+RUNS += [(run, seed, 1000, "profile (session 20), verified", test, f"{H20}/verified/{run}", f"{H21}/{run}/learning_curve.csv")
+         for (run, seed), test in zip((("ema_s0", 0), ("ema_s1", 1), ("seed2", 2)), V20.values())]
+RUNS += [(f"b10os1200_s{s}", s, 1200, "session 22 code, sphere.act_grid_beta=10 train.object_steps=1200, verified",
+          f"{H}/b10os1200_s{s}/verified/test/table_ycb.csv", f"{H}/b10os1200_s{s}/verified",
+          f"{H}/b10os1200_s{s}/learning_curve.csv") for s in (0, 1, 2)]
 write_trials(RUNS)

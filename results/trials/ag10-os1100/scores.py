@@ -17,7 +17,7 @@ H = "results/trials/ag10-os1100"
 RUNS = [("ema_s0", 0, "profile", "pipeline", "results/trials/readout-mean/demo_m70/table_ycb.csv", f"{H20}/ema_s0"),
         ("ema_s1", 1, "profile", "pipeline", "results/trials/readout-mean/seed1_m70/table_ycb.csv", f"{H20}/ema_s1"),
         ("seed2", 2, "profile", "pipeline", "results/trials/readout-mean/seed2_m70/table_ycb.csv", f"{H20}/seed2"),
-        ("ema_s0", 0, "profile", "verified", "results/demo/verified/table_ycb.csv", f"{H20}/verified/ema_s0"),
+        ("ema_s0", 0, "profile", "verified", "results/trials/heldout-s20/verified/ema_s0/test/table_ycb.csv", f"{H20}/verified/ema_s0"),
         ("ema_s1", 1, "profile", "verified", "results/trials/readout-mean/seed1_m70_ver/table_ycb.csv",
          f"{H20}/verified/ema_s1"),
         ("seed2", 2, "profile", "verified", "results/trials/readout-mean/seed2_m70_ver/table_ycb.csv",

@@ -11,7 +11,7 @@ sys.path.insert(0, "scripts")
 from heldout import with_test_split  # noqa: E402
 
 H = "results/trials/heldout-s20/verified"
-TESTS = {"ema_s0": "results/demo/verified/table_ycb.csv",  # the demo's training, its committed verified pass
+TESTS = {"ema_s0": "results/trials/heldout-s20/verified/ema_s0/test/table_ycb.csv",  # session 18-21 demo training, its verified pass (results/demo/ until session 22)
          "ema_s1": "results/trials/readout-mean/seed1_m70_ver/table_ycb.csv",
          "seed2": "results/trials/readout-mean/seed2_m70_ver/table_ycb.csv"}
 out = csv.writer(sys.stdout)

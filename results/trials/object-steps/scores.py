@@ -27,7 +27,7 @@ for run, seed, steps, variant in (("os500_s0", 0, 500, "train.object_steps=500")
                                                                "train.object_seg_frames=2")):
     RUNS.append((run, seed, steps, variant, f"{H}/{run}/test/table_ycb.csv", f"{H}/{run}", f"{H}/{run}/learning_curve.csv"))
 # the verified pass (--set model.hypotheses=10 --set model.icp=true) of seed 0's 1,000 and 2,000 steps
-RUNS += [("ema_s0", 0, 1000, "profile, verified", "results/demo/verified/table_ycb.csv", f"{H20}/verified/ema_s0",
+RUNS += [("ema_s0", 0, 1000, "profile, verified", "results/trials/heldout-s20/verified/ema_s0/test/table_ycb.csv", f"{H20}/verified/ema_s0",
           f"{H}/ema_s0/learning_curve.csv"),
          ("os2000_s0", 0, 2000, "train.object_steps=2000, verified", f"{H}/os2000_s0/verified/test/table_ycb.csv",
           f"{H}/os2000_s0/verified", f"{H}/os2000_s0/learning_curve.csv")]
