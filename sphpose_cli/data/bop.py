@@ -39,6 +39,13 @@ def _scene_dirname(scene_id: int) -> str:
     return f"{scene_id:06d}"
 
 
+def _info_list(entry) -> list:
+    """One image's ``scene_gt_info.json`` entry: a list (one dict per GT instance)."""
+    if not isinstance(entry, list):
+        raise TypeError(f"expected a list per image, got {type(entry).__name__}")
+    return entry
+
+
 class BopDataset:
     """Read access to a BOP dataset folder (plus ``dataset.json`` when present).
 
@@ -216,11 +223,12 @@ class BopDataset:
         return cams[im_id]
 
     def scene_gt_info(self, split: str, scene_id: int) -> dict[int, list[dict]]:
-        """``scene_gt_info.json`` as {im_id: [dict]} (empty dict when the file is absent)."""
+        """``scene_gt_info.json`` as {im_id: [dict]} (empty dict when the file is absent), cached: the
+        loader reads it for every frame (a whole scene's file parsed each time was ~3 ms a frame)."""
         path = self.scene_dir(split, scene_id) / "scene_gt_info.json"
         if not path.is_file():
             return {}
-        return {int(k): v for k, v in load_json(path).items()}
+        return self._scene_json("info", split, scene_id, "scene_gt_info.json", _info_list, "malformed gt info entry")
 
     def image_ids(self, split: str, scene_id: int) -> list[int]:
         return list(self.scene_gt(split, scene_id))

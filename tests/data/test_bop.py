@@ -130,3 +130,28 @@ def test_atomic_write_mode_follows_umask(tmp_path):
         os.umask(old)
     # the mode is fixed at import from the process umask; it must not be mkstemp's 0600
     assert (tmp_path / "a.json").stat().st_mode & 0o044
+
+
+def test_scene_gt_info_is_read_once_and_checked(tmp_path, rng, monkeypatch):
+    """The loader asks for scene_gt_info.json every frame: it is parsed once per dataset; a scene
+    without it reads as {}; an entry that is not a list is an InputError naming the file."""
+    import sphpose_cli.data.bop as bop
+
+    make_dataset(tmp_path, rng)
+    scene = tmp_path / "test" / "000048"
+    (scene / "scene_gt_info.json").write_text(json.dumps({"0": [{"visib_fract": 0.5}, {"visib_fract": 1.0}],
+                                                          "3": [{"visib_fract": 0.25}]}))
+    calls = []
+    real = bop.load_json
+    monkeypatch.setattr(bop, "load_json", lambda p: calls.append(p.name) or real(p))
+    ds = BopDataset(tmp_path)
+    calls.clear()
+    for _ in range(3):
+        info = ds.scene_gt_info("test", 48)
+    assert info[3][0]["visib_fract"] == 0.25 and len(info[0]) == 2
+    assert calls == ["scene_gt_info.json"]
+    (scene / "scene_gt_info.json").write_text(json.dumps({"0": {"visib_fract": 0.5}}))
+    with pytest.raises(InputError, match="scene_gt_info.json.*expected a list per image, got dict"):
+        BopDataset(tmp_path).scene_gt_info("test", 48)
+    (scene / "scene_gt_info.json").unlink()
+    assert BopDataset(tmp_path).scene_gt_info("test", 48) == {}

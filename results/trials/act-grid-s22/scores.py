@@ -24,6 +24,10 @@ for run, seed, steps in (("b10os1200_s0", 0, 1200), ("b10os1200_s1", 1, 1200), (
                          ("b10os1300_s0", 0, 1300)):
     RUNS.append((run, seed, steps, f"session 22 code, sphere.act_grid_beta=10 train.object_steps={steps}",
                  f"{H}/{run}/test/table_ycb.csv", f"{H}/{run}", f"{H}/{run}/learning_curve.csv"))
+# half the object phase's segmentation frames, the time spent on 1,400 object steps (seed 0; the
+# training shared the cores with a test run for ~3 of its 13 minutes)
+RUNS.append(("sf2os1400_s0", 0, 1400, "session 22 profile, train.object_seg_frames=2 train.object_steps=1400",
+             f"{H}/sf2os1400_s0/test/table_ycb.csv", f"{H}/sf2os1400_s0", f"{H}/sf2os1400_s0/learning_curve.csv"))
 # the verified pass (--set model.hypotheses=10 --set model.icp=true) of each
 V20 = {"ema_s0": f"{H20}/verified/ema_s0/test/table_ycb.csv",
        "ema_s1": "results/trials/readout-mean/seed1_m70_ver/table_ycb.csv",
