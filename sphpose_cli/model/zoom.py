@@ -84,8 +84,7 @@ class ZoomCNN(nn.Module):
         """``n_fine``: the stride-2 map of the first this many crops only (None: all; 0: none,
         ``[d4]`` alone). Only the graph reads it, and it runs on a few objects a training step
         (``model.max_graph_instances``; in training the stage's batch statistics are then theirs)
-        and on none in the object phase: the stage was a third of the CNN's forward at 64 crops
-        (52 → 36 ms without it, session 22)."""
+        and on none in the object phase (session 22)."""
         e2 = self.e2(x)
         e4 = self.e4(e2)
         e8 = self.e8(e4)
