@@ -13,6 +13,7 @@ two trees, run it in each in turn, several times: this machine's speed drifts by
 
 Needs ``datasets/synthetic-mini`` (``make demo`` renders it).
 """
+import argparse
 import sys
 import time
 
@@ -33,15 +34,11 @@ WARMUP, TIMED = 3, 12
 
 
 def main(argv: list[str]) -> None:
-    timed, show_profile, overrides = TIMED, True, []
-    args = iter(argv)
-    for a in args:
-        if a == "--timed":
-            timed = int(next(args))
-        elif a == "--no-profile":
-            show_profile = False
-        else:
-            overrides.append(a)
+    parser = argparse.ArgumentParser(description="time object-phase steps of the mini recipe")
+    parser.add_argument("--timed", type=int, default=TIMED, help="steps timed after the warm-up")
+    parser.add_argument("--no-profile", action="store_true", help="skip the torch.profiler table")
+    args, overrides = parser.parse_known_args(argv)
+    timed, show_profile = args.timed, not args.no_profile
     torch.set_num_threads(2)
     cfg = load_config("mini", overrides=overrides)
     ds = BopDataset("datasets/synthetic-mini")

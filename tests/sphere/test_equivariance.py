@@ -110,12 +110,14 @@ def test_relu_stack_exact_for_grid_symmetries_approximate_otherwise():
 def test_relu_scale_applied_to_coefficients_equals_the_scaled_grid():
     """normalize2mom's constant (sqrt 2 for ReLU) moved past the linear quadrature: the same
     output and grid values as scaling the grid."""
+    from e3nn.math import normalize2mom
+
     act = SO3Act(L, 4 * L, "relu")
     F = torch.randn(3, 2, so3_dim(L))
     grid = act.grid.to_grid(F)
-    want_g = act.act(grid)                         # e3nn's normalize2mom(relu) on the grid
+    want_g = normalize2mom(torch.relu)(grid)       # e3nn's scaled ReLU on the grid
     out, g = act(F, return_grid=True)
-    assert abs(act._cst - math.sqrt(2)) < 1e-2   # e3nn's sampled estimate of sqrt 2
+    assert abs(act.cst - math.sqrt(2)) < 1e-2      # e3nn's sampled estimate of sqrt 2
     assert _rel(g, want_g) < 1e-6 and _rel(out, act.grid.from_grid(want_g)) < 1e-6
     assert _rel(act(F), out) < 1e-7
 

@@ -54,14 +54,13 @@ class SphereStack(nn.Module):
         self.hidden_channels = chans[-2]
 
     def forward(self, f: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        hidden, last = None, len(self.acts) - 1  # only the last nonlinearity's grid is returned
-        F = self.acts[0](self.norms[0](self.s2(f)), return_grid=last == 0)
-        for i, conv in enumerate(self.convs):
-            if i == last:
-                F, hidden = F
-            F = conv(F)
+        F = self.s2(f)
+        for i, (norm, act, conv) in enumerate(zip(self.norms, self.acts, self.convs)):
             if i + 1 < len(self.convs):
-                F = self.acts[i + 1](self.norms[i + 1](F), return_grid=i + 1 == last)
+                F = act(norm(F))
+            else:  # only the last nonlinearity's grid values are kept
+                F, hidden = act(norm(F), return_grid=True)
+            F = conv(F)
         return F, hidden
 
 

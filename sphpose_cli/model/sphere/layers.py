@@ -139,14 +139,15 @@ class SO3Conv(_GridKernel):
 
 
 def activation(name: str):
-    """Pointwise nonlinearity by name, scaled to keep a unit second moment (e3nn normalize2mom)."""
+    """Pointwise nonlinearity by name and the factor that gives it a unit second moment under a
+    standard normal input (e3nn's ``normalize2mom``; 1 for the identity): ``(f, cst)``."""
     from e3nn.math import normalize2mom
 
     fns = {"relu": torch.relu, "softplus": nn.functional.softplus, "square": torch.square,
            "identity": lambda x: x}
     if name not in fns:
         raise ValueError(f"unknown activation {name!r}; expected one of {sorted(fns)}")
-    return fns[name] if name == "identity" else normalize2mom(fns[name])
+    return (fns[name], 1.0) if name == "identity" else (fns[name], float(normalize2mom(fns[name]).cst))
 
 
 class SO3Act(nn.Module):
@@ -162,20 +163,15 @@ class SO3Act(nn.Module):
     def __init__(self, L: int, n: int, act: str = "relu", n_beta: int | None = None):
         super().__init__()
         self.grid = SO3Fourier(L, n, n_beta or n, n)
-        self.act = activation(act)
-        # normalize2mom's constant factor, applied to the coefficients (``from_grid`` is linear)
-        # rather than to the grid's B C n^3 values, forward and backward
-        scaled = not getattr(self.act, "_is_id", True)
-        self._f, self._cst = (self.act.f, float(self.act.cst)) if scaled else (self.act, 1.0)
+        # the second-moment factor multiplies the coefficients (``from_grid`` is linear), not the
+        # grid's B C n^3 values, forward and backward
+        self.f, self.cst = activation(act)
 
     def forward(self, F: torch.Tensor, return_grid: bool = False):
         """(B, C, so3_dim) -> (B, C, so3_dim) [, grid values (B, C, n, n_beta, n) after the act]."""
-        g = self._f(self.grid.to_grid(F))
-        out = self.grid.from_grid(g)
-        if self._cst != 1.0:
-            out = out * self._cst
-            g = g * self._cst if return_grid else g
-        return (out, g) if return_grid else out
+        g = self.f(self.grid.to_grid(F))
+        out = self.grid.from_grid(g) * self.cst
+        return (out, g * self.cst) if return_grid else out
 
 
 class SO3Norm(nn.Module):
