@@ -46,8 +46,9 @@ def _with_recipe(table: dict) -> dict:
 PROFILE_TABLE: dict[str, dict[str, dict]] = {
     # mini: tuned for `make demo` on 2 CPU cores (docs/network.md, "Profiles"): thin full- and
     # half-resolution decoder stages (they dominated the step time), a global object descriptor,
-    # lr 4e-3, the recipe with 1,200 object steps (each with 4 segmentation frames; session 9; 1,000 before
-    # session 22's cheaper steps, the same minutes), then 7 epochs of 24 steps.
+    # lr 4e-3, the recipe on 48² zoom-in crops with 1,500 object steps (each with 4 segmentation frames;
+    # session 9; 1,000 on 64² crops before session 22's cheaper steps, 1,200 before session 23's smaller
+    # crops, the same minutes), then 7 epochs of 24 steps.
     "mini": _with_recipe({
         # the zoom-in crops' boxes moved / resized by up to 5 % in training (session 16)
         "data": dict(workers=1, crop_shift=0.05, crop_scale=0.05),
@@ -66,10 +67,13 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         # and a pose that would hide depth seen behind it is marked down (session 13)
         # without depth (model.use_depth=false) the translation is refitted to the mask; verified, the
         # candidates are fitted on 300 depth points, the chosen one on all (session 17)
-        "model": dict(crop_size=16, chamfer_points=200, loss_points=200, sampler="stratified",
+        # 48² zoom-in crops: the objects span ~20-50 pixels of the 160 x 120 frames, so 64² only
+        # upsampled them (session 23: the time spent on 1,500 object steps, +0.7 / +0.4 and +2.5 / +3.5
+        # ALL ADD-S / ADD(-S) over 784 instances on seeds 0 and 1)
+        "model": dict(zoom_size=48, crop_size=16, chamfer_points=200, loss_points=200, sampler="stratified",
                       global_feature=32, mask_depth_band=1.0, crop_classify=True, hypothesis_flips=3,
                       hypothesis_free_space=1.0, rgb_translation="silhouette", hypothesis_fit_points=300),
-        "train": dict(epochs=7, lr=4e-3, warmup_steps=20, val_every=7, object_steps=1200, object_seg_frames=4),
+        "train": dict(epochs=7, lr=4e-3, warmup_steps=20, val_every=7, object_steps=1500, object_seg_frames=4),
         # L = 6 with SO3Norm and a one-cycle schedule (issue #13: 0.45 -> 0.9 NR/R at L = 4 without)
         "mnist": dict(lmax=6, sphere_epochs=30, flat_epochs=5, n_train=500, n_test=200, s2_channels=8,
                       so3_channels=16, sphere_lr=1e-2, sphere_norm=True, sphere_schedule="onecycle"),

@@ -39,8 +39,9 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: f044fcbb7dce, paper 3efb088df36e. Before sphere.readout_mean_deg (session 18): mini 6ae07c3d2eaa, small
 #: 00ca6fd07c4f, paper 7d317fcac312. Before train.object_phase_lr_scale (session 20): mini c6b844128e5e,
 #: small 9bd0794afa73, paper 379e9339b785. Before sphere.act_grid_beta (session 22): mini 1aa26562b43c,
-#: small 11578d9a28e4, paper 3e510a7d4949.
-HASHES = {"mini": "75c7d7b5168d", "small": "272f7326d25b", "paper": "93f995657d8a"}
+#: small 11578d9a28e4, paper 3e510a7d4949. Before the mini profile's 48² zoom-in crops and 1,500
+#: object steps (session 23): mini 75c7d7b5168d.
+HASHES = {"mini": "3218c292478a", "small": "272f7326d25b", "paper": "93f995657d8a"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
@@ -72,7 +73,7 @@ _RECIPE = {"data.inplane_rot_deg": 180.0, "sphere.norm": True, "model.crop_input
            # ICP against the camera-facing model points, coarse to fine (session 11); the translation fitted
            # to the depth where no ICP follows (session 14)
            "graph.icp_visible": True, "graph.icp_start_corr_m": 0.05, "model.t_align": "surface"}
-MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 1200, "train.object_seg_frames": 4,
+MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 1500, "train.object_seg_frames": 4,
                "train.epochs": 7, "train.val_every": 7,
                # the verification's half-turned candidates and free space (session 13; inference keys)
                "model.hypothesis_flips": 3, "model.hypothesis_free_space": 1.0,
@@ -83,7 +84,9 @@ MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 120
                # the coarse rotation as the local mean of the grid's probabilities (session 18; inference key)
                "sphere.readout_mean_deg": 70.0,
                # the nonlinearity's grid 16 x 10 x 16 (session 22)
-               "sphere.act_grid_beta": 10}
+               "sphere.act_grid_beta": 10,
+               # 48² zoom-in crops (session 23)
+               "model.zoom_size": 48}
 SMALL_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 2000, "train.object_seg_frames": 8,
                 "train.epochs": 13,
                 "train.lr": 0.004, "train.seg_frames": 8, "train.val_every": 0,

@@ -1,0 +1,29 @@
+"""Session 23's 48² zoom-in crops (``model.zoom_size=48``) with the saved time spent on 1,500 object
+steps, beside session 22's profile (64² crops, 1,200 steps; ``../act-grid-s22/``): ALL ADD-S / ADD(-S)
+AUC on the test split, pooled over the held-out renders s7, s8, s9, and over all 784 instances; then
+the verified passes.
+
+    PYTHONPATH=. .venv/bin/python results/trials/zoom48-s23/scores.py > results/trials/zoom48-s23/scores.csv
+"""
+import sys
+from pathlib import Path
+
+sys.path.insert(0, "scripts")
+from heldout import write_trials  # noqa: E402
+
+H22, H = "results/trials/act-grid-s22", "results/trials/zoom48-s23"
+B22 = "session 22 profile (64² crops, 1,200 object steps)"
+Z48 = "model.zoom_size=48 train.object_steps=1500"
+# (run, seed, object steps, variant, test-split table, folder holding s7, s8, s9, learning curve)
+RUNS = [(f"b10os1200_s{s}", s, 1200, B22, f"{H22}/b10os1200_s{s}/test/table_ycb.csv", f"{H22}/b10os1200_s{s}",
+         f"{H22}/b10os1200_s{s}/learning_curve.csv") for s in (0, 1, 2)]
+RUNS += [(f"z48os1500_s{s}", s, 1500, Z48, f"{H}/z48os1500_s{s}/test/table_ycb.csv", f"{H}/z48os1500_s{s}",
+          f"{H}/z48os1500_s{s}/learning_curve.csv") for s in (0, 1, 2) if Path(f"{H}/z48os1500_s{s}").is_dir()]
+# the verified pass (--set model.hypotheses=K --set model.icp=true; K = 10, the demo's, in verified/,
+# K = 8 in verified_k8/) of each that has one
+for run, seed, steps, variant, _, held, curve in list(RUNS):
+    for sub, k in (("verified", 10), ("verified_k8", 8)):
+        if Path(f"{held}/{sub}/heldout.csv").is_file():
+            RUNS.append((run, seed, steps, f"{variant}, verified (K = {k})", f"{held}/{sub}/test/table_ycb.csv",
+                         f"{held}/{sub}", curve))
+write_trials(RUNS)
