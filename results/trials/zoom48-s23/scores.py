@@ -20,10 +20,12 @@ RUNS = [(f"b10os1200_s{s}", s, 1200, B22, f"{H22}/b10os1200_s{s}/test/table_ycb.
 RUNS += [(f"z48os1500_s{s}", s, 1500, Z48, f"{H}/z48os1500_s{s}/test/table_ycb.csv", f"{H}/z48os1500_s{s}",
           f"{H}/z48os1500_s{s}/learning_curve.csv") for s in (0, 1, 2) if Path(f"{H}/z48os1500_s{s}").is_dir()]
 # the verified pass (--set model.hypotheses=K --set model.icp=true; K = 10, the demo's, in verified/,
-# K = 8 in verified_k8/) of each that has one
+# K = 8 in verified_k8/) and the pipeline with the coarse rotation's readout radius at 50 or 90 degrees
+# (rm50/, rm90/; the profile's 70) of each that has one
 for run, seed, steps, variant, _, held, curve in list(RUNS):
-    for sub, k in (("verified", 10), ("verified_k8", 8)):
+    for sub, what in (("verified", "verified (K = 10)"), ("verified_k8", "verified (K = 8)"),
+                      ("rm50", "sphere.readout_mean_deg=50"), ("rm90", "sphere.readout_mean_deg=90")):
         if Path(f"{held}/{sub}/heldout.csv").is_file():
-            RUNS.append((run, seed, steps, f"{variant}, verified (K = {k})", f"{held}/{sub}/test/table_ycb.csv",
+            RUNS.append((run, seed, steps, f"{variant}, {what}", f"{held}/{sub}/test/table_ycb.csv",
                          f"{held}/{sub}", curve))
 write_trials(RUNS)
