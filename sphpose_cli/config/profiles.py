@@ -19,7 +19,7 @@ _CPU_SEG = dict(widths=(16, 32, 64, 96), psp_channels=96, psp_bins=(1, 2, 4), up
                 feat_channels=32, taps=(4, 2, 1))
 
 # The CPU profiles' training recipe (issue #13; docs/network.md, "What our own choices bought"):
-# the per-object stage reads 64² zoom-in crops of RGB + mask + depth through its own CNN
+# the per-object stage reads zoom-in crops (64², 48² at mini) of RGB + mask + depth through its own CNN
 # (model.crop_input) and its keypoints are anchored on the coarse pose (model.kp_anchor); frames
 # are rolled about the optical axis (data.inplane_rot_deg); SO3Norm in the spherical head;
 # canonical members of symmetric objects' orbits as targets; 64 objects a step, the graph on 8
@@ -68,8 +68,8 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         # without depth (model.use_depth=false) the translation is refitted to the mask; verified, the
         # candidates are fitted on 300 depth points, the chosen one on all (session 17)
         # 48² zoom-in crops: the objects span ~20-50 pixels of the 160 x 120 frames, so 64² only
-        # upsampled them (session 23: the time spent on 1,500 object steps, +0.7 / +0.4 and +2.5 / +3.5
-        # ALL ADD-S / ADD(-S) over 784 instances on seeds 0 and 1)
+        # upsampled them (session 23: the time spent on 1,500 object steps, ALL ADD-S / ADD(-S) over 784
+        # instances up on three seeds, 79.1 / 63.5 -> 80.4 / 66.1 on average)
         "model": dict(zoom_size=48, crop_size=16, chamfer_points=200, loss_points=200, sampler="stratified",
                       global_feature=32, mask_depth_band=1.0, crop_classify=True, hypothesis_flips=3,
                       hypothesis_free_space=1.0, rgb_translation="silhouette", hypothesis_fit_points=300),
