@@ -92,7 +92,10 @@ def write_trials(runs, stream=None) -> None:
         if not (Path(held) / "s9" / "errors.csv").exists():
             continue
         w = with_test_split(Path(test), Path(held))
-        v = list(csv.DictReader(open(curve)))[-1] if Path(curve).exists() else {}
+        v = {}
+        if Path(curve).exists():
+            with open(curve, newline="") as f:
+                v = list(csv.DictReader(f))[-1]
         val = [f"{float(v[k]):.2f}" if k in v else "" for k in ("train_min", "val_adds_auc", "val_add_s_auc",
                                                                 "rot_coarse_med_deg")]
         out.writerow([run, seed, steps, variant, *val] + [w[k] if k.endswith("_n") else f"{w[k]:.2f}"

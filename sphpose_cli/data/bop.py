@@ -201,11 +201,15 @@ class BopDataset:
         return self._scene_json("cam", split, scene_id, "scene_camera.json", parse, "malformed camera entry")
 
     def _scene_json(self, kind: str, split: str, scene_id: int, filename: str, parse, what: str,
-                    sort: bool = False) -> dict:
-        """A scene file's ``{im_id: parse(entry)}``, cached; a malformed one is an InputError naming it."""
+                    sort: bool = False, missing_ok: bool = False) -> dict:
+        """A scene file's ``{im_id: parse(entry)}``, cached; a malformed one is an InputError naming it;
+        with ``missing_ok`` an absent file reads (and is cached) as ``{}``."""
         key = (kind, split, scene_id)
         if key not in self._cache:
             path = self.scene_dir(split, scene_id) / filename
+            if missing_ok and not path.is_file():
+                self._cache[key] = {}
+                return self._cache[key]
             raw = load_json(path)
             try:
                 out = {int(im): parse(v) for im, v in raw.items()}
@@ -225,10 +229,8 @@ class BopDataset:
     def scene_gt_info(self, split: str, scene_id: int) -> dict[int, list[dict]]:
         """``scene_gt_info.json`` as {im_id: [dict]} (empty dict when the file is absent), cached: the
         loader reads it for every frame (a whole scene's file parsed each time was ~3 ms a frame)."""
-        path = self.scene_dir(split, scene_id) / "scene_gt_info.json"
-        if not path.is_file():
-            return {}
-        return self._scene_json("info", split, scene_id, "scene_gt_info.json", _info_list, "malformed gt info entry")
+        return self._scene_json("info", split, scene_id, "scene_gt_info.json", _info_list, "malformed gt info entry",
+                                missing_ok=True)
 
     def image_ids(self, split: str, scene_id: int) -> list[int]:
         return list(self.scene_gt(split, scene_id))

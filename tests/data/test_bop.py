@@ -154,4 +154,6 @@ def test_scene_gt_info_is_read_once_and_checked(tmp_path, rng, monkeypatch):
     with pytest.raises(InputError, match="scene_gt_info.json.*expected a list per image, got dict"):
         BopDataset(tmp_path).scene_gt_info("test", 48)
     (scene / "scene_gt_info.json").unlink()
-    assert BopDataset(tmp_path).scene_gt_info("test", 48) == {}
+    ds = BopDataset(tmp_path)
+    assert ds.scene_gt_info("test", 48) == {}
+    assert ds._cache[("info", "test", 48)] == {}     # the absence is cached too: no stat a frame

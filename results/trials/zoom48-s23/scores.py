@@ -21,13 +21,11 @@ RUNS += [(f"z48os1500_s{s}", s, 1500, Z48, f"{H}/z48os1500_s{s}/test/table_ycb.c
           f"{H}/z48os1500_s{s}/learning_curve.csv") for s in (0, 1, 2) if Path(f"{H}/z48os1500_s{s}").is_dir()]
 # one head of an S2 and one SO(3) correlation (image2sphere's depth; the profile's four SO(3) layers) with
 # the time spent on 1,750 object steps, and the profile without depth
-for s, run, variant in ((0, "so3c81_os1750_s0", "sphere.so3_channels=8,1 train.object_steps=1750"),
-                        (1, "so3c81_os1750_s1", "sphere.so3_channels=8,1 train.object_steps=1750"),
-                        (2, "so3c81_os1750_s2", "sphere.so3_channels=8,1 train.object_steps=1750"),
-                        (0, "rgb_z48_s0", "session 23 profile, model.use_depth=false")):
-    if Path(f"{H}/{run}").is_dir():
-        steps = 1750 if run.startswith("so3c81") else 1500
-        RUNS.append((run, s, steps, variant, f"{H}/{run}/test/table_ycb.csv", f"{H}/{run}", f"{H}/{run}/learning_curve.csv"))
+for s, run, steps, variant in ((0, "so3c81_os1750_s0", 1750, "sphere.so3_channels=8,1 train.object_steps=1750"),
+                               (1, "so3c81_os1750_s1", 1750, "sphere.so3_channels=8,1 train.object_steps=1750"),
+                               (0, "rgb_z48_s0", 1500, "session 23 profile, model.use_depth=false")):
+    RUNS.append((run, s, steps, variant, f"{H}/{run}/test/table_ycb.csv", f"{H}/{run}",
+                 f"{H}/{run}/learning_curve.csv"))
 # the verified pass (--set model.hypotheses=K --set model.icp=true; K = 10, the demo's, in verified/,
 # K = 8 in verified_k8/) and the pipeline with the coarse rotation's readout radius at 50 or 90 degrees
 # (rm50/, rm90/; the profile's 70) of each that has one
