@@ -1,17 +1,17 @@
-"""Where an object-phase step of the mini recipe spends its time (docs/network.md, "Speed (CPU)").
+"""Where an object-phase step of a CPU profile spends its time (docs/network.md, "Speed (CPU)").
 
-Builds the mini network (seed 0, untrained), caches the crops of 100 training frames, then times
+Builds the profile's network (``--profile``, mini unless told; seed 0, untrained), caches the crops of 100 training frames, then times
 12 steps (after 3 warm-up steps) of: the crops' CNN and heads forward, + backward, loading
 ``train.object_seg_frames`` augmented segmentation frames, the segmentation forward and backward
 (``model.max_train_instances`` crops a step, as ``engine/object_phase.py``); then a
 ``torch.profiler`` table of 3 object forward/backward passes grouped by input shape.
 
-    OMP_NUM_THREADS=2 .venv/bin/python benchmarks/object_step_profile.py [--timed N] [--no-profile] [section.key=value ...]
+    OMP_NUM_THREADS=2 .venv/bin/python benchmarks/object_step_profile.py [--profile small] [--timed N] [--no-profile] [section.key=value ...]
 
 ``--timed N`` times N steps instead of 12; ``--no-profile`` skips the profiler's table (to compare
 two trees, run it in each in turn, several times: this machine's speed drifts by ±15 % in minutes).
 
-Needs ``datasets/synthetic-mini`` (``make demo`` renders it).
+Needs ``datasets/synthetic-<profile>`` (``make demo`` renders the mini one, ``make small`` the small one).
 """
 import argparse
 import sys
@@ -34,14 +34,15 @@ WARMUP, TIMED = 3, 12
 
 
 def main(argv: list[str]) -> None:
-    parser = argparse.ArgumentParser(description="time object-phase steps of the mini recipe")
+    parser = argparse.ArgumentParser(description="time object-phase steps of a CPU profile's recipe")
+    parser.add_argument("--profile", choices=("mini", "small"), default="mini", help="the profile and its dataset")
     parser.add_argument("--timed", type=int, default=TIMED, help="steps timed after the warm-up")
     parser.add_argument("--no-profile", action="store_true", help="skip the torch.profiler table")
     args, overrides = parser.parse_known_args(argv)
     timed, show_profile = args.timed, not args.no_profile
     torch.set_num_threads(2)
-    cfg = load_config("mini", overrides=overrides)
-    ds = BopDataset("datasets/synthetic-mini")
+    cfg = load_config(args.profile, overrides=overrides)
+    ds = BopDataset(f"datasets/synthetic-{args.profile}")
     meta = DatasetMeta.from_dataset(ds)
     torch.manual_seed(0)
     model = build_model(cfg, meta)

@@ -85,11 +85,13 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
     # object as at mini (model.crop_classify; session 12). Measured: README, "The small profile";
     # results/small/.
     "small": _with_recipe({
+        # the zoom-in crops' boxes moved / resized by up to 5 % in training, as at mini (session 24)
+        "data": dict(crop_shift=0.05, crop_scale=0.05),
         # heads at 1/2 resolution (SegConfig.head_stride)
         "seg": dict(_CPU_SEG, dropout=0.1, head_stride=2),
-        # L = 6
+        # L = 6; the coarse rotation read out within 70° of the argmax, as at mini (session 24)
         "sphere": dict(lmax=6, proj_channels=16, proj_bandwidth=16, s2_channels=12, so3_channels=(12, 12, 12, 1),
-                       act_grid=14),
+                       act_grid=14, readout_mean_deg=70.0),
         # 14×14 grid (196 → 729 → 2,809 vertices), width 64
         "graph": dict(grid_size=14, num_samples=400, hidden_dim=64, vote_cap=500, vote_seeds=64),
         "model": dict(crop_size=24, chamfer_points=500, loss_points=300, sampler="stratified",

@@ -40,8 +40,9 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: 00ca6fd07c4f, paper 7d317fcac312. Before train.object_phase_lr_scale (session 20): mini c6b844128e5e,
 #: small 9bd0794afa73, paper 379e9339b785. Before sphere.act_grid_beta (session 22): mini 1aa26562b43c,
 #: small 11578d9a28e4, paper 3e510a7d4949. Before the mini profile's 48² zoom-in crops and 1,500
-#: object steps (session 23): mini 75c7d7b5168d.
-HASHES = {"mini": "3218c292478a", "small": "272f7326d25b", "paper": "93f995657d8a"}
+#: object steps (session 23): mini 75c7d7b5168d. Before the small profile's crop jitter and readout
+#: (session 24): small 272f7326d25b.
+HASHES = {"mini": "3218c292478a", "small": "603bf9c29394", "paper": "93f995657d8a"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
@@ -90,7 +91,9 @@ MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 150
 SMALL_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 2000, "train.object_seg_frames": 8,
                 "train.epochs": 13,
                 "train.lr": 0.004, "train.seg_frames": 8, "train.val_every": 0,
-                "train.val_minutes": [5.0, 15.0, 30.0, 60.0, 90.0]}
+                "train.val_minutes": [5.0, 15.0, 30.0, 60.0, 90.0],
+                # session 24: mini's crop jitter and readout
+                "data.crop_shift": 0.05, "data.crop_scale": 0.05, "sphere.readout_mean_deg": 70.0}
 #: fields added since the golden, with their default in every profile (issue #13: hypotheses
 #: verified by depth, inference-time, 1 = the paper's pipeline; symmetry-aware / soft rotation
 #: targets, "none" / 0 = the paper's loss)
