@@ -78,9 +78,9 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         "mnist": dict(lmax=6, sphere_epochs=30, flat_epochs=5, n_train=500, n_test=200, s2_channels=8,
                       so3_channels=16, sphere_lr=1e-2, sphere_norm=True, sphere_schedule="onecycle"),
     }),
-    # small: the recipe sized for 2 CPU cores on datasets/synthetic-small (issue #13; ~1.2 s an
-    # object step with 8 segmentation frames, ~1.45 s an epoch step with the segmentation on 8 of
-    # its 16 frames): 2,000 object steps, then 13 epochs of 186 steps, lr 4e-3 as mini; validated
+    # small: the recipe sized for 2 CPU cores on datasets/synthetic-small (issue #13; session 24's run:
+    # 1.7-1.9 s an object step with 8 segmentation frames, 2.0-2.25 s an epoch step with the
+    # segmentation on 8 of its 16 frames, 148 training minutes): 2,000 object steps, then 13 epochs of 186 steps, lr 4e-3 as mini; validated
     # at 5, 15, 30, 60 and 90 training minutes and at the end; the object CNN names each mask's
     # object as at mini (model.crop_classify; session 12). Measured: README, "The small profile";
     # results/small/.
