@@ -1,12 +1,13 @@
 """Where an object-phase step of a CPU profile spends its time (docs/network.md, "Speed (CPU)").
 
-Builds the profile's network (``--profile``, mini unless told; seed 0, untrained), caches the crops of 100 training frames, then times
-12 steps (after 3 warm-up steps) of: the crops' CNN and heads forward, + backward, loading
-``train.object_seg_frames`` augmented segmentation frames, the segmentation forward and backward
+Builds the profile's network (``--profile``, mini unless told; seed 0, untrained), caches the
+crops of 100 training frames, then times 12 steps (after 3 warm-up steps) of: the crops' CNN and
+heads forward, + backward, loading ``train.object_seg_frames`` augmented segmentation frames, the segmentation forward and backward
 (``model.max_train_instances`` crops a step, as ``engine/object_phase.py``); then a
 ``torch.profiler`` table of 3 object forward/backward passes grouped by input shape.
 
-    OMP_NUM_THREADS=2 .venv/bin/python benchmarks/object_step_profile.py [--profile small] [--timed N] [--no-profile] [section.key=value ...]
+    OMP_NUM_THREADS=2 .venv/bin/python benchmarks/object_step_profile.py [--profile small] [--timed N] \
+        [--no-profile] [section.key=value ...]
 
 ``--timed N`` times N steps instead of 12; ``--no-profile`` skips the profiler's table (to compare
 two trees, run it in each in turn, several times: this machine's speed drifts by ±15 % in minutes).

@@ -22,7 +22,10 @@ _CPU_SEG = dict(widths=(16, 32, 64, 96), psp_channels=96, psp_bins=(1, 2, 4), up
 # the per-object stage reads zoom-in crops (64², 48² at mini) of RGB + mask + depth through its own CNN
 # (model.crop_input) and its keypoints are anchored on the coarse pose (model.kp_anchor); frames
 # are rolled about the optical axis (data.inplane_rot_deg); SO3Norm in the spherical head;
-# canonical members of symmetric objects' orbits as targets; 64 objects a step, the graph on 8
+# canonical members of symmetric objects' orbits as targets; the crops' boxes moved / resized by up to 5 % in
+# training (data.crop_shift / crop_scale; mini since session 16, small since 24); the coarse rotation read out
+# as the probability-weighted mean of the cells within 70° of the argmax (sphere.readout_mean_deg; session 18:
+# +0.5 ALL ADD-S on three mini trainings; small since 24); 64 objects a step, the graph on 8
 # of them; and an object phase on cached GT crops before the epochs (train.object_steps). The
 # segmentation reads depth too and adds a Dice term (seg.in_depth, loss.seg_dice); the baseline
 # head reads a position-aware map and has a translation loss of its own (model.base_spatial,
@@ -32,7 +35,8 @@ _CPU_SEG = dict(widths=(16, 32, 64, 96), psp_channels=96, psp_bins=(1, 2, 4), up
 # correspondence distance shrinking from 5 to 2 cm (graph.icp_visible, graph.icp_start_corr_m), after the
 # pose's translation is re-centred on the depth along the viewing ray (model.t_align; session 11); without
 # ICP the translation is fitted to the depth, the rotation held (t_align=surface; session 14).
-_RECIPE = dict(data=dict(inplane_rot_deg=180.0), sphere=dict(norm=True), seg=dict(in_depth=True),
+_RECIPE = dict(data=dict(inplane_rot_deg=180.0, crop_shift=0.05, crop_scale=0.05),
+               sphere=dict(norm=True, readout_mean_deg=70.0), seg=dict(in_depth=True),
                graph=dict(icp_visible=True, icp_start_corr_m=0.05),
                model=dict(crop_input="image", kp_anchor=True, max_train_instances=64, max_graph_instances=8,
                           base_spatial=True, hypothesis_twins=True, hypothesis_colour=1.0, t_align="surface"),
@@ -50,15 +54,13 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
     # session 9; 1,000 on 64² crops before session 22's cheaper steps, 1,200 before session 23's smaller
     # crops, the same minutes), then 7 epochs of 24 steps.
     "mini": _with_recipe({
-        # the zoom-in crops' boxes moved / resized by up to 5 % in training (session 16)
-        "data": dict(workers=1, crop_shift=0.05, crop_scale=0.05),
+        "data": dict(workers=1),
         "seg": dict(_CPU_SEG, dropout=0.0),
         # L = 4 (tests, ablations)
-        # the coarse rotation read out as the probability-weighted mean of the cells within 70° of the
-        # argmax (session 18: +0.5 ALL ADD-S on three trainings); the nonlinearity on a 16 × 10 × 16
+        # the nonlinearity on a 16 × 10 × 16
         # grid, 2 L + 2 betas (session 22: as accurate as 16³ at 62 % of its cost)
         "sphere": dict(lmax=4, proj_channels=16, proj_bandwidth=8, s2_channels=8, so3_channels=(8, 8, 8, 1),
-                       mlp_hidden=64, readout_mean_deg=70.0, act_grid_beta=10),
+                       mlp_hidden=64, act_grid_beta=10),
         # 10×10 grid (100 → 361 → 1,369 vertices), width 32, one layer per group
         "graph": dict(grid_size=10, num_samples=200, hidden_dim=32, layers_per_group=(1, 1, 1), vote_cap=300,
                       vote_seeds=48),
@@ -78,20 +80,19 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         "mnist": dict(lmax=6, sphere_epochs=30, flat_epochs=5, n_train=500, n_test=200, s2_channels=8,
                       so3_channels=16, sphere_lr=1e-2, sphere_norm=True, sphere_schedule="onecycle"),
     }),
-    # small: the recipe sized for 2 CPU cores on datasets/synthetic-small (issue #13; session 24's run:
-    # 1.7-1.9 s an object step with 8 segmentation frames, 2.0-2.25 s an epoch step with the
-    # segmentation on 8 of its 16 frames, 148 training minutes): 2,000 object steps, then 13 epochs of 186 steps, lr 4e-3 as mini; validated
+    # small: the recipe sized for 2 CPU cores on datasets/synthetic-small (issue #13; session
+    # 24's run: 1.7-1.9 s an object step with 8 segmentation frames, 2.0-2.25 s an epoch step with
+    # the segmentation on 8 of its 16 frames, 148 training minutes): 2,000 object steps, then 13
+    # epochs of 186 steps, lr 4e-3 as mini; validated
     # at 5, 15, 30, 60 and 90 training minutes and at the end; the object CNN names each mask's
     # object as at mini (model.crop_classify; session 12). Measured: README, "The small profile";
     # results/small/.
     "small": _with_recipe({
-        # the zoom-in crops' boxes moved / resized by up to 5 % in training, as at mini (session 24)
-        "data": dict(crop_shift=0.05, crop_scale=0.05),
         # heads at 1/2 resolution (SegConfig.head_stride)
         "seg": dict(_CPU_SEG, dropout=0.1, head_stride=2),
-        # L = 6; the coarse rotation read out within 70° of the argmax, as at mini (session 24)
+        # L = 6
         "sphere": dict(lmax=6, proj_channels=16, proj_bandwidth=16, s2_channels=12, so3_channels=(12, 12, 12, 1),
-                       act_grid=14, readout_mean_deg=70.0),
+                       act_grid=14),
         # 14×14 grid (196 → 729 → 2,809 vertices), width 64
         "graph": dict(grid_size=14, num_samples=400, hidden_dim=64, vote_cap=500, vote_seeds=64),
         "model": dict(crop_size=24, chamfer_points=500, loss_points=300, sampler="stratified",

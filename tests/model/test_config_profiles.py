@@ -73,17 +73,16 @@ _RECIPE = {"data.inplane_rot_deg": 180.0, "sphere.norm": True, "model.crop_input
            "model.hypothesis_twins": True, "model.hypothesis_colour": 1.0,
            # ICP against the camera-facing model points, coarse to fine (session 11); the translation fitted
            # to the depth where no ICP follows (session 14)
-           "graph.icp_visible": True, "graph.icp_start_corr_m": 0.05, "model.t_align": "surface"}
+           "graph.icp_visible": True, "graph.icp_start_corr_m": 0.05, "model.t_align": "surface",
+           # the zoom-in crops' boxes jittered in training (session 16; small since 24), the coarse rotation
+           # as the local mean of the grid's probabilities (session 18; inference key; small since 24)
+           "data.crop_shift": 0.05, "data.crop_scale": 0.05, "sphere.readout_mean_deg": 70.0}
 MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 1500, "train.object_seg_frames": 4,
                "train.epochs": 7, "train.val_every": 7,
                # the verification's half-turned candidates and free space (session 13; inference keys)
                "model.hypothesis_flips": 3, "model.hypothesis_free_space": 1.0,
-               # the zoom-in crops' boxes jittered in training (session 16)
-               "data.crop_shift": 0.05, "data.crop_scale": 0.05,
                # without depth, the translation refitted to the mask (session 17; inference key)
                "model.rgb_translation": "silhouette", "model.hypothesis_fit_points": 300,
-               # the coarse rotation as the local mean of the grid's probabilities (session 18; inference key)
-               "sphere.readout_mean_deg": 70.0,
                # the nonlinearity's grid 16 x 10 x 16 (session 22)
                "sphere.act_grid_beta": 10,
                # 48² zoom-in crops (session 23)
@@ -91,9 +90,7 @@ MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 150
 SMALL_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 2000, "train.object_seg_frames": 8,
                 "train.epochs": 13,
                 "train.lr": 0.004, "train.seg_frames": 8, "train.val_every": 0,
-                "train.val_minutes": [5.0, 15.0, 30.0, 60.0, 90.0],
-                # session 24: mini's crop jitter and readout
-                "data.crop_shift": 0.05, "data.crop_scale": 0.05, "sphere.readout_mean_deg": 70.0}
+                "train.val_minutes": [5.0, 15.0, 30.0, 60.0, 90.0]}
 #: fields added since the golden, with their default in every profile (issue #13: hypotheses
 #: verified by depth, inference-time, 1 = the paper's pipeline; symmetry-aware / soft rotation
 #: targets, "none" / 0 = the paper's loss)
