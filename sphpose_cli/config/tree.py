@@ -53,10 +53,10 @@ class ModelConfig(Section):
         losses) trains on the first this many only (0 = all; ours): many cheap crops, a few graphs.
     sampler: ``poisson`` (scipy Poisson-disc, the paper's) | ``stratified`` (vectorised
         jittered-grid stand-in, ~100× faster; ``model/graph/sampling.py``).
-    hypotheses: K ≥ 1 rotation hypotheses verified by depth at inference (ours, issue #13;
-        ``model/hypotheses.py``): the spherical head's top-K distinct grid cells, each fitted by
-        ICP to the masked depth and scored against it together with the pipeline's pose; 1 = the
-        paper's pipeline (no verification). Needs depth and ``sphere.head=sphere``, else as 1.
+    hypotheses: K ≥ 1 rotation hypotheses verified at inference (ours, issue #13; ``model/hypotheses.py``):
+        the spherical head's top-K distinct grid cells, each ICP-fitted to the masked depth (without
+        depth, with ``rgb_translation=silhouette``: to the mask, by its silhouette) and scored with the
+        pipeline's pose; 1 = the paper's pipeline (no verification). Needs ``sphere.head=sphere``, else as 1.
     hypothesis_nms_cells: hypotheses are > this many grid steps (2π / ``sphere.grid``) apart (> 0).
     hypothesis_inlier_m: a depth point is explained within this distance of the posed model, metres.
     hypothesis_free_space: weight (≥ 0) of the free-space violation in a hypothesis' score: the

@@ -32,7 +32,7 @@ from sphpose_cli.data.loader import EpochSampler, PoseDataset, make_loader
 from sphpose_cli.engine.schedule import lr_factor
 from sphpose_cli.geometry.torch_rotations import ray_rotation
 from sphpose_cli.model.centre_field import crop_points
-from sphpose_cli.model.crops import jitter_boxes, object_geometry
+from sphpose_cli.model.crops import follow_box, jitter_boxes, object_geometry
 from sphpose_cli.model.object_losses import object_losses, total_loss
 from sphpose_cli.model.seg_loss import seg_loss
 from sphpose_cli.utils.progress import Progress
@@ -142,6 +142,8 @@ def object_phase_losses(model, cache: CropCache, idx: torch.Tensor, theta: torch
     if jitter is not None:
         d = model.cfg.data
         boxes = jitter_boxes(cached, d.crop_shift, d.crop_scale, jitter.to(dev))
+        if not model.cfg.model.use_depth:    # the size prior follows its box (crops.follow_box)
+            z_ref = follow_box(z_ref, cached[:, 2], boxes[:, 2])
         zoom = torch.cat([2 * (boxes[:, :2] - cached[:, :2]) / cached[:, 2:], boxes[:, 2:] / cached[:, 2:]], 1)
     R_ray = ray_rotation(boxes[:, :2], K)
     x = cache.x[idx].to(dev)

@@ -52,6 +52,28 @@ def jitter_boxes(boxes: torch.Tensor, shift: float, scale: float, u: torch.Tenso
                         side * (1 + a[:, 2] * scale)], 1)
 
 
+def follow_box(z_ref: torch.Tensor, side_before: torch.Tensor, side_after: torch.Tensor) -> torch.Tensor:
+    """The size prior ``fx · diameter / side`` of a box resized from ``side_before`` to
+    ``side_after`` (both (N,) pixels): ``z_ref`` (N,) metres scaled by their ratio.
+
+    Without depth the reference depth is read off the box, so a jittered box must move it as
+    a predicted mask's box does at inference; the head's ``dz`` then learns the correction from
+    what the crop shows, not a constant tied to the ground-truth box (session 25).
+    """
+    return z_ref * side_before / side_after
+
+
+def jitter_geometry(geo: dict, shift: float, scale: float, u: torch.Tensor, size_prior: bool) -> dict:
+    """``geo`` (:func:`object_geometry`'s) with its boxes moved by :func:`jitter_boxes` (``u`` (N, 3)
+    the draw) and, when ``size_prior`` (no depth: ``z_ref`` is read off the box), ``z_ref`` following
+    them (:func:`follow_box`)."""
+    boxes = jitter_boxes(geo["boxes"], shift, scale, u)
+    z_ref = geo["z_ref"]
+    if size_prior and z_ref is not None:
+        z_ref = follow_box(z_ref, geo["boxes"][:, 2], boxes[:, 2])
+    return {**geo, "boxes": boxes, "z_ref": z_ref}
+
+
 def crop_grid(size: int, like: torch.Tensor) -> torch.Tensor:
     """(S,) crop coordinates of the S cell centres along one side, in [-1, 1] (``like``'s device
     and dtype): cell j sits at ``(2 j + 1) / S − 1``, pixel ``c + that · side / 2``."""

@@ -14,8 +14,11 @@ cannot tell apart) are candidates too, which only colour can then separate; with
 ``model.hypothesis_flips = n`` the n best-explained candidates' other half turns about the model's
 axes are fitted and verified too (:func:`flipped_candidates`).
 
-Without depth (``model.use_depth=false`` or no depth image), with the MLP rotation head or
-without the spherical head, K > 1 falls back to K = 1: the pipeline's pose, unchanged.
+Without depth (``model.use_depth=false`` or no depth image) the mask verifies them instead when
+the translation is fitted to it (``model.rgb_translation=silhouette``:
+:func:`~sphpose_cli.model.silhouette.silhouette_verified_pose`, the silhouette's score in place of
+the fitness); else, and with the MLP rotation head or without the spherical head, K > 1 falls back
+to K = 1: the pipeline's pose, unchanged.
 Numpy float64, metres, unless stated.
 """
 

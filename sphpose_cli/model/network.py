@@ -45,7 +45,7 @@ from sphpose_cli.config import Config
 from sphpose_cli.errors import SphposeError
 from sphpose_cli.geometry.torch_rotations import R_to_rot6d, ray_rotation
 from sphpose_cli.model.centre_field import CentreField, field_outputs
-from sphpose_cli.model.crops import crop_maps, jitter_boxes, object_geometry, uv_to_crop
+from sphpose_cli.model.crops import crop_maps, jitter_geometry, object_geometry, uv_to_crop
 from sphpose_cli.model.detection import STAGES, Detection
 from sphpose_cli.model.graph import GraphDecoder, PointHead, build_graph_input, stack_graph_field, vertex_inputs
 from sphpose_cli.model.graph.anchor_frame import ANCHOR_CHANNELS, anchor_misfit, anchored_offsets, surface_tensors
@@ -151,7 +151,7 @@ class PoseNet(nn.Module):
         H, W = logits.shape[-2:]  # the image's size (feat may be at 1/seg.head_stride)
         geo = object_geometry(objs, K, depth_np if use_d else None, self.diam, m.crop_margin, logits, self._needs_z_ref)
         if self.training and d.jitters_crops:            # the GT masks' boxes, moved (data.crop_*)
-            geo["boxes"] = jitter_boxes(geo["boxes"], d.crop_shift, d.crop_scale, torch.rand(len(objs), 3))
+            geo = jitter_geometry(geo, d.crop_shift, d.crop_scale, torch.rand(len(objs), 3), size_prior=not use_d)
         b_idx, cls, boxes, Kn, diam, z_ref = (geo[k] for k in ("b", "cls", "boxes", "K", "diam", "z_ref"))
         own = torch.arange(len(objs), device=logits.device)
         n = len(objs) if n_graph is None else min(int(n_graph), len(objs))
@@ -352,8 +352,8 @@ class PoseNet(nn.Module):
             last[0] = now
 
         out = self._objects(seg_out, objs, K, depth_np, np.random.default_rng(cfg.graph.eval_seed), tick, rgb=rgb)
-        if m.hypotheses > 1 and use_d and hasattr(self.rot_head, "top_cells"):
-            out["R_hyp"] = hypothesis_rotations(self.rot_head, out, cfg)  # verified in final_pose
+        if m.hypotheses > 1 and (use_d or m.rgb_translation == "silhouette") and hasattr(self.rot_head, "top_cells"):
+            out["R_hyp"] = hypothesis_rotations(self.rot_head, out, cfg)  # verified (depth or mask) in final_pose
         K_np = K.detach().cpu().double().numpy()
         colour = "R_hyp" in out and m.hypothesis_twins and m.hypothesis_colour > 0 and self.meta.model_colours
         rgb_np = rgb.detach().cpu().permute(0, 2, 3, 1).numpy() if colour else None

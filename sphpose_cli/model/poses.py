@@ -22,7 +22,7 @@ from sphpose_cli.model.graph import fit_pose, fit_pose_rgb, icp, params_to_pose,
 from sphpose_cli.model.graph.fitting import icp_radii
 from sphpose_cli.model.hypotheses import verified_pose
 from sphpose_cli.model.meta import visible_surface
-from sphpose_cli.model.silhouette import silhouette_translation
+from sphpose_cli.model.silhouette import silhouette_translation, silhouette_verified_pose
 
 
 def _np(x: torch.Tensor) -> np.ndarray:
@@ -53,13 +53,16 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
     keeps the refined pose's object centre (only the rotation differs from the refined row).
 
     ``out["R_hyp"]`` (per object (k, 3, 3), set by the network when ``model.hypotheses > 1``
-    and depth is used): the pose above and the hypotheses go through
-    :func:`~sphpose_cli.model.hypotheses.verified_pose` (at least 10 masked depth points, else
-    the pose above is kept).
+    and depth is used, or without depth with ``rgb_translation=silhouette``): the pose above and
+    the hypotheses go through :func:`~sphpose_cli.model.hypotheses.verified_pose` (at least 10
+    masked depth points, else the pose above is kept); without depth through
+    :func:`~sphpose_cli.model.silhouette.silhouette_verified_pose`.
     """
     R, t = pipeline_pose(out, i, mask, K, depth_m, kp_model, diam_m, model_pts, cfg, model_nrm)
     if depth_m is None and cfg.model.rgb_translation == "silhouette":
         t = silhouette_translation(mask, K, model_pts, R, t, fg=fg)[0]
+        if "R_hyp" in out:               # without depth the mask verifies the hypotheses
+            R, t, _ = silhouette_verified_pose(R, t, out["R_hyp"][i], mask, K, model_pts, fg)
     if "R_hyp" in out and depth_m is not None:
         obs, rc = depth_to_points(depth_m, K, mask)
         if len(obs) >= 10:

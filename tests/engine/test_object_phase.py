@@ -15,7 +15,8 @@ from sphpose_cli.engine.object_phase import param_groups, phase_param_groups, ro
 from sphpose_cli.engine.schedule import lr_factor
 from sphpose_cli.geometry.rotations import random_rotations
 from sphpose_cli.geometry.torch_rotations import ray_rotation
-from sphpose_cli.model.crops import crop_maps, jitter_boxes
+from sphpose_cli.model.crops import crop_maps, follow_box, jitter_boxes
+from sphpose_cli.model.heads import reference_depth
 
 
 def test_rolling_a_crop_on_the_optical_axis_equals_rolling_the_frame():
@@ -53,6 +54,16 @@ def test_jittered_box_by_hand():
     u = torch.tensor([[0.5, 0.5, 0.5], [1.0, 0.0, 1.0], [0.75, 0.25, 0.0]])
     out = jitter_boxes(box, 0.25, 0.2, u)
     np.testing.assert_allclose(out.numpy(), [[50, 40, 20], [55, 35, 24], [52.5, 37.5, 16]], atol=1e-5)
+
+
+def test_size_prior_of_a_resized_box_by_hand():
+    """``follow_box``: the size prior ``fx · d / side`` of a box grown from 20 to 25 pixels falls by
+    20/25, and matches ``reference_depth`` on the new side (fx 200 px, d 0.1 m, margin 0.25)."""
+    z = torch.tensor([reference_depth(np.ones((2, 2), bool), None, 0.1, 20.0, 200.0, 0.25)])
+    assert math.isclose(float(z), 200 * 0.1 * 1.5 / 20, rel_tol=1e-6)                     # 1.5 m
+    out = follow_box(z, torch.tensor([20.0]), torch.tensor([25.0]))
+    assert math.isclose(float(out), 1.2, rel_tol=1e-6)
+    assert math.isclose(float(out), reference_depth(np.ones((2, 2), bool), None, 0.1, 25.0, 200.0, 0.25), rel_tol=1e-6)
 
 
 def test_resampling_the_cached_crop_equals_cropping_the_jittered_box():

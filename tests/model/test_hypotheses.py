@@ -292,14 +292,42 @@ def test_one_hypothesis_is_the_pipeline_bit_for_bit(tiny, monkeypatch, extra):
 
 
 def test_hypotheses_without_depth_fall_back_to_the_pipeline(tiny):
+    """Without depth and without the silhouette fit nothing verifies: K = 4 gives K = 1's poses."""
     torch.manual_seed(0)
-    net = build_model(tiny.config("model.use_depth=false"), tiny.meta())
+    net = build_model(tiny.config("model.use_depth=false", "model.rgb_translation=none"), tiny.meta())
     batch = tiny.batch()
     one = _predict(net, batch, depth=None)
     net.cfg = with_inference_overrides(net.cfg, ["model.hypotheses=4"])
     four = _predict(net, batch, depth=None)
     for a, b in zip(one[0] + one[1], four[0] + four[1]):
         assert np.array_equal(a.R_m2c, b.R_m2c) and np.array_equal(a.t_m2c, b.t_m2c)
+
+
+def test_without_depth_the_mask_verifies_every_detection(tiny, monkeypatch):
+    """``rgb_translation=silhouette`` without depth, K = 3: every detection goes through
+    ``silhouette_verified_pose`` with its 3 top cells (row 0: the coarse rotation) and is what it chose."""
+    import sphpose_cli.model.poses as poses
+
+    torch.manual_seed(0)
+    net = build_model(tiny.config("model.use_depth=false", "model.rgb_translation=silhouette"), tiny.meta())
+    batch = tiny.batch()
+    base = _predict(net, batch, depth=None)
+    seen = []
+    real = poses.silhouette_verified_pose
+
+    def spy(R, t, R_hyp, mask, K, model_pts, fg):
+        res = real(R, t, R_hyp, mask, K, model_pts, fg)
+        seen.append((R_hyp, res))
+        return res
+
+    monkeypatch.setattr(poses, "silhouette_verified_pose", spy)
+    net.cfg = with_inference_overrides(net.cfg, ["model.hypotheses=3"])
+    dets = _predict(net, batch, depth=None)
+    flat, flat_base = dets[0] + dets[1], base[0] + base[1]
+    assert len(seen) == len(flat) == 4
+    for (R_hyp, (R, t, _)), d, d0 in zip(seen, flat, flat_base):
+        assert R_hyp.shape == (3, 3, 3) and np.allclose(R_hyp[0], d0.R_coarse, atol=1e-6)
+        assert np.array_equal(d.R_m2c, R) and np.array_equal(d.t_m2c, t)
 
 
 def test_posenet_verifies_every_detection(tiny, monkeypatch):

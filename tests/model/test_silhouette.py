@@ -6,7 +6,7 @@ import pytest
 
 from sphpose_cli.geometry.camera import project
 from sphpose_cli.geometry.rotations import random_rotations
-from sphpose_cli.model.silhouette import rasterise, silhouette_score, silhouette_translation
+from sphpose_cli.model.silhouette import rasterise, silhouette_score, silhouette_translation, silhouette_verified_pose
 
 K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
 
@@ -75,3 +75,20 @@ def test_empty_mask_keeps_start():
     t = np.array([0.0, 0.0, 0.5])
     out, score = silhouette_translation(np.zeros((240, 320), bool), K, box_points(), np.eye(3), t)
     assert np.array_equal(out, t) and score == -np.inf
+
+
+def test_mask_verifies_rotation_hypotheses():
+    """``silhouette_verified_pose``: of a wrong pipeline rotation and two hypotheses, the one whose
+    silhouette is the mask's (the true one, listed second) is kept with its translation fitted; a
+    single candidate that is the pipeline's own keeps index 0."""
+    rng = np.random.default_rng(3)
+    pts = box_points(size=(0.12, 0.05, 0.03))
+    R_true, R_wrong, R_other = random_rotations(3, rng)
+    t = np.array([-0.02, 0.01, 0.7])
+    mask = mask_of(pts, R_true, t)
+    start = t * np.array([1.0, 1.0, 1.15])
+    R, fit, j = silhouette_verified_pose(R_wrong, start, np.stack([R_other, R_true]), mask, K, pts)
+    assert j == 2 and np.allclose(R, R_true)
+    assert np.linalg.norm(fit - t) < 0.014                 # 2 % of the depth; the start is 10.5 cm off
+    R0, _, j0 = silhouette_verified_pose(R_true, start, np.zeros((0, 3, 3)), mask, K, pts)
+    assert j0 == 0 and np.allclose(R0, R_true)

@@ -281,6 +281,60 @@ def test_training_crops_jitter_their_boxes_and_inference_crops_do_not(tiny):
     assert float((moved - own).abs().max()) > 0.1
 
 
+@pytest.mark.parametrize("use_depth", [False, True])
+def test_without_depth_the_size_prior_follows_the_jittered_box(tiny, use_depth):
+    """``crops.follow_box`` in the epochs: without depth the baseline head's reference depth is
+    the size prior of the box the crop is taken on, moved or not (``fx · d · (1 + 2 m) / side``,
+    as a predicted mask's box gives at inference); with depth it is the mask's median depth, the
+    same whatever the box."""
+    torch.manual_seed(0)
+    net = build_model(tiny.config(*ZOOM, "data.crop_shift=0.1", "data.crop_scale=0.2",
+                                  f"model.use_depth={str(use_depth).lower()}"), tiny.meta())
+    batch = tiny.batch()
+    objs = _objects(batch)
+    depth = batch["depth"][:, 0].numpy() if use_depth else None
+    seen = []
+    coarse = net.coarse_stage
+    net.coarse_stage = lambda crop, boxes, K, cls, z_ref: seen.append((boxes, K, cls, z_ref)) or coarse(
+        crop, boxes, K, cls, z_ref)
+    with torch.no_grad():
+        seg = net.seg(batch["rgb"])
+        net.eval()
+        net._objects(seg, objs, batch["K"], depth, np.random.default_rng(0), rgb=batch["rgb"])
+        net.train()
+        net._objects(seg, objs, batch["K"], depth, np.random.default_rng(0), rgb=batch["rgb"])
+    (b0, _, _, z0), (b1, K, cls, z1) = seen
+    assert float((b1[:, 2] / b0[:, 2] - 1).abs().max()) > 0.05          # the boxes did change size
+    if use_depth:
+        torch.testing.assert_close(z1, z0)
+    else:
+        prior = lambda b: K[:, 0, 0] * net.diam[cls - 1] * (1 + 2 * net.cfg.model.crop_margin) / b[:, 2]  # noqa: E731
+        torch.testing.assert_close(z0, prior(b0))
+        torch.testing.assert_close(z1, prior(b1))
+
+
+def test_object_phase_size_prior_follows_the_jittered_box(tiny):
+    """The object phase's jitter (``object_phase_losses``) moves the size prior with the box too
+    when there is no depth: the cached ``z_ref`` times the old side over the new."""
+    from sphpose_cli.engine.object_phase import build_crop_cache, object_phase_losses
+
+    torch.manual_seed(0)
+    net = build_model(tiny.config(*ZOOM, "data.crop_scale=0.2", "model.use_depth=false"), tiny.meta())
+    batch = tiny.batch()
+    frames = [{"rgb": batch["rgb"][i], "depth": batch["depth"][i], "K": batch["K"][i],
+               "instances": batch["instances"][i]} for i in range(batch["rgb"].shape[0])]
+    cache = build_crop_cache(net, frames)
+    seen = []
+    coarse = net.coarse_stage
+    net.coarse_stage = lambda crop, boxes, K, cls, z_ref: seen.append((boxes, z_ref)) or coarse(
+        crop, boxes, K, cls, z_ref)
+    idx = torch.arange(len(cache))
+    object_phase_losses(net, cache, idx, torch.zeros(len(cache)), torch.rand(len(cache), 3))
+    boxes, z_ref = seen[0]
+    assert float((boxes[:, 2] / cache.boxes[:, 2] - 1).abs().max()) > 0.05
+    torch.testing.assert_close(z_ref, cache.z_ref * cache.boxes[:, 2] / boxes[:, 2])
+
+
 def test_object_cnn_computes_the_fine_map_of_the_first_crops_only():
     """``n_fine``: the stride-2 map of the graph's objects only (eval mode: the same values as
     the whole batch's first rows); 0 gives the stride-4 map alone and trains nothing of the rest."""
