@@ -11,7 +11,7 @@ Augmentation: each crop is rolled about its own viewing ray by an angle uniform 
 ``±data.inplane_rot_deg`` (the image rotated about the crop centre; its ground truth by
 ``R_ray Rz R_rayᵀ``, exact for the allocentric rotation the head predicts); with
 ``data.crop_shift`` / ``data.crop_scale`` its box is first moved and resized
-(:func:`~sphpose_cli.model.crops.jitter_boxes`), the cached crop resampled to the new box
+(:func:`~sphpose_cli.model.crops.jitter_crops`), the cached crop resampled to the new box
 (zeros where it reaches past the cached one, as at the rolled corners).
 
 Resumability: the phase is short and deterministic given ``train.seed``; a run killed during it
@@ -32,7 +32,7 @@ from sphpose_cli.data.loader import EpochSampler, PoseDataset, make_loader
 from sphpose_cli.engine.schedule import lr_factor
 from sphpose_cli.geometry.torch_rotations import ray_rotation
 from sphpose_cli.model.centre_field import crop_points
-from sphpose_cli.model.crops import follow_box, jitter_boxes, object_geometry
+from sphpose_cli.model.crops import jitter_crops, object_geometry
 from sphpose_cli.model.object_losses import object_losses, total_loss
 from sphpose_cli.model.seg_loss import seg_loss
 from sphpose_cli.utils.progress import Progress
@@ -135,15 +135,13 @@ def object_phase_losses(model, cache: CropCache, idx: torch.Tensor, theta: torch
     :func:`~sphpose_cli.model.object_losses.object_losses`: symmetry-aware targets, CE, point
     loss) and their weighted sum ``loss``. The field's depth points are taken from the unrolled
     crops and rolled with them (content and vectors), so its targets stay exact. ``jitter``:
-    (N, 3) uniform in [0, 1) or None, the boxes' draw for :func:`jitter_boxes` (``data.crop_*``)."""
+    (N, 3) uniform in [0, 1) or None, the boxes' draw for :func:`jitter_crops` (``data.crop_*``)."""
     dev = next(model.parameters()).device
     boxes, K, cls, z_ref = (getattr(cache, k)[idx].to(dev) for k in ("boxes", "K", "cls", "z_ref"))
     zoom, cached = None, boxes
     if jitter is not None:
-        d = model.cfg.data
-        boxes = jitter_boxes(cached, d.crop_shift, d.crop_scale, jitter.to(dev))
-        if not model.cfg.model.use_depth:    # the size prior follows its box (crops.follow_box)
-            z_ref = follow_box(z_ref, cached[:, 2], boxes[:, 2])
+        size_prior = not model.cfg.model.use_depth           # z_ref follows the box (crops.follow_box)
+        boxes, z_ref = jitter_crops(cached, z_ref, model.cfg.data, jitter.to(dev), size_prior)
         zoom = torch.cat([2 * (boxes[:, :2] - cached[:, :2]) / cached[:, 2:], boxes[:, 2:] / cached[:, 2:]], 1)
     R_ray = ray_rotation(boxes[:, :2], K)
     x = cache.x[idx].to(dev)

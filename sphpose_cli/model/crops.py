@@ -63,15 +63,16 @@ def follow_box(z_ref: torch.Tensor, side_before: torch.Tensor, side_after: torch
     return z_ref * side_before / side_after
 
 
-def jitter_geometry(geo: dict, shift: float, scale: float, u: torch.Tensor, size_prior: bool) -> dict:
-    """``geo`` (:func:`object_geometry`'s) with its boxes moved by :func:`jitter_boxes` (``u`` (N, 3)
-    the draw) and, when ``size_prior`` (no depth: ``z_ref`` is read off the box), ``z_ref`` following
-    them (:func:`follow_box`)."""
-    boxes = jitter_boxes(geo["boxes"], shift, scale, u)
-    z_ref = geo["z_ref"]
+def jitter_crops(boxes: torch.Tensor, z_ref: torch.Tensor | None, d, u: torch.Tensor,
+                 size_prior: bool) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """The training's crop jitter (``data.crop_shift`` / ``crop_scale`` of ``d``, the data config):
+    ``boxes`` (N, 3) pixels moved by :func:`jitter_boxes` (``u`` (N, 3) the draw) and, when
+    ``size_prior`` (no depth: ``z_ref`` (N,) metres is read off the box), ``z_ref`` following them
+    (:func:`follow_box`). Returns the new ``(boxes, z_ref)``."""
+    moved = jitter_boxes(boxes, d.crop_shift, d.crop_scale, u)
     if size_prior and z_ref is not None:
-        z_ref = follow_box(z_ref, geo["boxes"][:, 2], boxes[:, 2])
-    return {**geo, "boxes": boxes, "z_ref": z_ref}
+        z_ref = follow_box(z_ref, boxes[:, 2], moved[:, 2])
+    return moved, z_ref
 
 
 def crop_grid(size: int, like: torch.Tensor) -> torch.Tensor:

@@ -45,7 +45,7 @@ from sphpose_cli.config import Config
 from sphpose_cli.errors import SphposeError
 from sphpose_cli.geometry.torch_rotations import R_to_rot6d, ray_rotation
 from sphpose_cli.model.centre_field import CentreField, field_outputs
-from sphpose_cli.model.crops import crop_maps, jitter_geometry, object_geometry, uv_to_crop
+from sphpose_cli.model.crops import crop_maps, jitter_crops, object_geometry, uv_to_crop
 from sphpose_cli.model.detection import STAGES, Detection
 from sphpose_cli.model.graph import GraphDecoder, PointHead, build_graph_input, stack_graph_field, vertex_inputs
 from sphpose_cli.model.graph.anchor_frame import ANCHOR_CHANNELS, anchor_misfit, anchored_offsets, surface_tensors
@@ -151,7 +151,7 @@ class PoseNet(nn.Module):
         H, W = logits.shape[-2:]  # the image's size (feat may be at 1/seg.head_stride)
         geo = object_geometry(objs, K, depth_np if use_d else None, self.diam, m.crop_margin, logits, self._needs_z_ref)
         if self.training and d.jitters_crops:            # the GT masks' boxes, moved (data.crop_*)
-            geo = jitter_geometry(geo, d.crop_shift, d.crop_scale, torch.rand(len(objs), 3), size_prior=not use_d)
+            geo["boxes"], geo["z_ref"] = jitter_crops(geo["boxes"], geo["z_ref"], d, torch.rand(len(objs), 3), not use_d)
         b_idx, cls, boxes, Kn, diam, z_ref = (geo[k] for k in ("b", "cls", "boxes", "K", "diam", "z_ref"))
         own = torch.arange(len(objs), device=logits.device)
         n = len(objs) if n_graph is None else min(int(n_graph), len(objs))

@@ -60,9 +60,9 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
     """
     R, t = pipeline_pose(out, i, mask, K, depth_m, kp_model, diam_m, model_pts, cfg, model_nrm)
     if depth_m is None and cfg.model.rgb_translation == "silhouette":
-        t = silhouette_translation(mask, K, model_pts, R, t, fg=fg)[0]
+        t, score = silhouette_translation(mask, K, model_pts, R, t, fg=fg)
         if "R_hyp" in out:               # without depth the mask verifies the hypotheses
-            R, t, _ = silhouette_verified_pose(R, t, out["R_hyp"][i], mask, K, model_pts, fg)
+            R, t, _ = silhouette_verified_pose(R, t, score, out["R_hyp"][i], mask, K, model_pts, fg)
     if "R_hyp" in out and depth_m is not None:
         obs, rc = depth_to_points(depth_m, K, mask)
         if len(obs) >= 10:

@@ -150,28 +150,29 @@ def silhouette_translation(mask: np.ndarray, K: np.ndarray, model_pts: np.ndarra
     return base, (best - mask.sum()) / mask.sum()
 
 
-def silhouette_verified_pose(R: np.ndarray, t: np.ndarray, R_hyp: np.ndarray, mask: np.ndarray, K: np.ndarray,
-                             model_pts: np.ndarray, fg: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+def silhouette_verified_pose(R: np.ndarray, t: np.ndarray, score: float, R_hyp: np.ndarray, mask: np.ndarray,
+                             K: np.ndarray, model_pts: np.ndarray,
+                             fg: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, int]:
     """Rotation hypotheses verified by the mask (``model.hypotheses > 1`` without depth; ours).
 
-    Each candidate's translation is fitted to the mask (:func:`silhouette_translation` from ``t``)
-    and the candidate whose silhouette explains the mask best is kept: what the depth's fitness
-    does on the RGB-D path (``model/hypotheses.py``), done by the silhouette, so a rotation the
-    spherical head ranked second but whose outline is the object's wins over the argmax.
+    Each hypothesis's translation is fitted to the mask (:func:`silhouette_translation` from ``t``)
+    and the pose whose silhouette explains the mask best is kept, the pipeline's included: what
+    the depth's fitness does on the RGB-D path (``model/hypotheses.py``), done by the silhouette,
+    so a rotation the spherical head ranked second but whose outline is the object's wins.
 
     Args:
-        R: (3, 3), t: (3,) metres, the pipeline's pose (its translation already fitted, or not);
-        R_hyp: (k, 3, 3) ``R_m2c`` candidates (the head's top cells); mask, K, model_pts, fg: as
+        R: (3, 3), t: (3,) metres, the pipeline's pose with its translation fitted to the mask,
+            and ``score``, that fit's (:func:`silhouette_translation`'s second value);
+        R_hyp: (k, 3, 3) ``R_m2c`` hypotheses (the head's top cells); mask, K, model_pts, fg: as
             :func:`silhouette_translation`.
     Returns:
-        ``(R, t, index)``: the kept pose; index 0 the pipeline's, ``j ≥ 1`` the candidate ``j − 1``.
+        ``(R, t, index)``: the kept pose; index 0 the pipeline's (also on ties), ``j ≥ 1`` hypothesis ``j − 1``.
     """
-    cands = [np.asarray(R, np.float64)] + [np.asarray(r, np.float64) for r in R_hyp]
-    best, pick = (np.asarray(t, np.float64), -np.inf), 0
-    for j, Rj in enumerate(cands):
+    best = (np.asarray(R, np.float64), np.asarray(t, np.float64), float(score))
+    pick = 0
+    for j, Rj in enumerate(R_hyp, start=1):
+        Rj = np.asarray(Rj, np.float64)
         tj, sj = silhouette_translation(mask, K, model_pts, Rj, t, fg=fg)
-        if sj > best[1]:
-            best, pick = (tj, sj), j
-    if not np.isfinite(best[1]):
-        return cands[0], np.asarray(t, np.float64), 0
-    return cands[pick], best[0], pick
+        if sj > best[2]:
+            best, pick = (Rj, tj, sj), j
+    return best[0], best[1], pick

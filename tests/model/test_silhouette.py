@@ -78,17 +78,22 @@ def test_empty_mask_keeps_start():
 
 
 def test_mask_verifies_rotation_hypotheses():
-    """``silhouette_verified_pose``: of a wrong pipeline rotation and two hypotheses, the one whose
-    silhouette is the mask's (the true one, listed second) is kept with its translation fitted; a
-    single candidate that is the pipeline's own keeps index 0."""
+    """``silhouette_verified_pose``: against a wrong pipeline rotation (its translation fitted), the
+    hypothesis whose silhouette is the mask's (the true one, listed second) is kept with its
+    translation fitted; without hypotheses, or when none explains the mask better, the pipeline's
+    pose is returned as given (index 0)."""
     rng = np.random.default_rng(3)
     pts = box_points(size=(0.12, 0.05, 0.03))
     R_true, R_wrong, R_other = random_rotations(3, rng)
     t = np.array([-0.02, 0.01, 0.7])
     mask = mask_of(pts, R_true, t)
     start = t * np.array([1.0, 1.0, 1.15])
-    R, fit, j = silhouette_verified_pose(R_wrong, start, np.stack([R_other, R_true]), mask, K, pts)
+    t_wrong, s_wrong = silhouette_translation(mask, K, pts, R_wrong, start)
+    R, fit, j = silhouette_verified_pose(R_wrong, t_wrong, s_wrong, np.stack([R_other, R_true]), mask, K, pts)
     assert j == 2 and np.allclose(R, R_true)
     assert np.linalg.norm(fit - t) < 0.014                 # 2 % of the depth; the start is 10.5 cm off
-    R0, _, j0 = silhouette_verified_pose(R_true, start, np.zeros((0, 3, 3)), mask, K, pts)
-    assert j0 == 0 and np.allclose(R0, R_true)
+    R0, t0, j0 = silhouette_verified_pose(R_wrong, t_wrong, s_wrong, np.zeros((0, 3, 3)), mask, K, pts)
+    assert j0 == 0 and np.array_equal(R0, R_wrong) and np.array_equal(t0, t_wrong)
+    t_true, s_true = silhouette_translation(mask, K, pts, R_true, start)
+    R1, t1, j1 = silhouette_verified_pose(R_true, t_true, s_true, R_wrong[None], mask, K, pts)
+    assert j1 == 0 and np.array_equal(R1, R_true) and np.array_equal(t1, t_true)

@@ -281,6 +281,18 @@ def test_training_crops_jitter_their_boxes_and_inference_crops_do_not(tiny):
     assert float((moved - own).abs().max()) > 0.1
 
 
+def _spy_coarse_stage(net) -> list:
+    """Record ``(boxes, K, cls, z_ref)`` of every call of ``net.coarse_stage`` (which still runs)."""
+    seen, coarse = [], net.coarse_stage
+
+    def spy(crop, boxes, K, cls, z_ref):
+        seen.append((boxes, K, cls, z_ref))
+        return coarse(crop, boxes, K, cls, z_ref)
+
+    net.coarse_stage = spy
+    return seen
+
+
 @pytest.mark.parametrize("use_depth", [False, True])
 def test_without_depth_the_size_prior_follows_the_jittered_box(tiny, use_depth):
     """``crops.follow_box`` in the epochs: without depth the baseline head's reference depth is
@@ -293,10 +305,7 @@ def test_without_depth_the_size_prior_follows_the_jittered_box(tiny, use_depth):
     batch = tiny.batch()
     objs = _objects(batch)
     depth = batch["depth"][:, 0].numpy() if use_depth else None
-    seen = []
-    coarse = net.coarse_stage
-    net.coarse_stage = lambda crop, boxes, K, cls, z_ref: seen.append((boxes, K, cls, z_ref)) or coarse(
-        crop, boxes, K, cls, z_ref)
+    seen = _spy_coarse_stage(net)
     with torch.no_grad():
         seg = net.seg(batch["rgb"])
         net.eval()
@@ -324,13 +333,10 @@ def test_object_phase_size_prior_follows_the_jittered_box(tiny):
     frames = [{"rgb": batch["rgb"][i], "depth": batch["depth"][i], "K": batch["K"][i],
                "instances": batch["instances"][i]} for i in range(batch["rgb"].shape[0])]
     cache = build_crop_cache(net, frames)
-    seen = []
-    coarse = net.coarse_stage
-    net.coarse_stage = lambda crop, boxes, K, cls, z_ref: seen.append((boxes, z_ref)) or coarse(
-        crop, boxes, K, cls, z_ref)
+    seen = _spy_coarse_stage(net)
     idx = torch.arange(len(cache))
     object_phase_losses(net, cache, idx, torch.zeros(len(cache)), torch.rand(len(cache), 3))
-    boxes, z_ref = seen[0]
+    boxes, _, _, z_ref = seen[0]
     assert float((boxes[:, 2] / cache.boxes[:, 2] - 1).abs().max()) > 0.05
     torch.testing.assert_close(z_ref, cache.z_ref * cache.boxes[:, 2] / boxes[:, 2])
 

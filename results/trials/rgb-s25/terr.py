@@ -1,37 +1,30 @@
 """Per-object median translation error of predictions CSVs, split into depth and image plane.
 
-    .venv/bin/python results/trials/rgb-s25/terr.py datasets/synthetic-mini P1/predictions.csv [P2 ...]
+    PYTHONPATH=. .venv/bin/python results/trials/rgb-s25/terr.py datasets/synthetic-mini P1/predictions.csv [P2 ...]
 
 Per object and pooled: median |Δz| (cm, and relative to the GT depth), the image-plane error at the
 predicted depth (cm) and |Δt| (cm); the highest-scored prediction of each GT instance of the test split.
 """
-import csv, glob, json, sys
+import sys
+
 import numpy as np
-ds = sys.argv[1]
-gt = {}
-for f in glob.glob(f"{ds}/test/*/scene_gt.json"):
-    sid = int(f.split("/")[-2])
-    for im, objs in json.load(open(f)).items():
-        for o in objs:
-            gt[(sid, int(im), o["obj_id"])] = np.array(o["cam_t_m2c"]) / 1000
-names = {1: "bowl", 2: "brick", 3: "clamp", 4: "print_box", 5: "drill", 6: "mug"}
-for p in sys.argv[2:]:
-    rows = list(csv.DictReader(open(p)))
-    per = {}
-    best = {}
-    for r in rows:
-        k = (int(r["scene_id"]), int(r["im_id"]), int(r["obj_id"]))
-        if k not in gt: continue
-        if k in best and best[k][0] >= float(r["score"]): continue
-        t = np.array([float(x) for x in r["t"].split()]) / 1000
-        best[k] = (float(r["score"]), t)
-    for k, (s, t) in best.items():
-        g = gt[k]
-        per.setdefault(k[2], []).append((abs(t[2] - g[2]), np.linalg.norm(t[:2] - g[:2] * t[2] / g[2]), np.linalg.norm(t - g), abs(t[2]-g[2])/g[2]))
-    print(p)
-    allv = []
-    for o in sorted(per):
-        a = np.array(per[o]); allv.append(a)
-        print(f"  {names[o]:10s} n={len(a):3d} |dz| {np.median(a[:,0])*100:5.1f} cm ({np.median(a[:,3])*100:4.1f} %)  xy(at pred z) {np.median(a[:,1])*100:5.1f} cm  |dt| {np.median(a[:,2])*100:5.1f} cm")
-    a = np.concatenate(allv)
-    print(f"  {'ALL':10s} n={len(a):3d} |dz| {np.median(a[:,0])*100:5.1f} cm ({np.median(a[:,3])*100:4.1f} %)  xy {np.median(a[:,1])*100:5.1f} cm  |dt| {np.median(a[:,2])*100:5.1f} cm")
+
+from sphpose_cli.data.bop import BopDataset
+from sphpose_cli.eval.predictions import best_per_key, read_bop_csv
+
+ds = BopDataset(sys.argv[1])
+split = ds.split_role("test")[0]
+gt = {(sid, im, g.obj_id): g.t_m2c for sid in ds.scene_ids(split)
+      for im, insts in ds.scene_gt(split, sid).items() for g in insts}
+for path in sys.argv[2:]:
+    per: dict[int, list] = {}
+    for key, p in best_per_key(read_bop_csv(path)).items():
+        if key in gt:
+            t, g = p.t_m2c, gt[key]
+            per.setdefault(key[2], []).append((abs(t[2] - g[2]), np.linalg.norm(t[:2] - g[:2] * t[2] / g[2]),
+                                               np.linalg.norm(t - g), abs(t[2] - g[2]) / g[2]))
+    print(path)
+    rows = [(str(o), np.array(v)) for o, v in sorted(per.items())]
+    for name, a in rows + [("ALL", np.concatenate([a for _, a in rows]))]:
+        med = np.median(a, axis=0) * 100
+        print(f"  obj {name:4s} n={len(a):3d} |dz| {med[0]:5.1f} cm ({med[3]:4.1f} %)  xy {med[1]:5.1f} cm  |dt| {med[2]:5.1f} cm")
