@@ -80,11 +80,12 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         "mnist": dict(lmax=6, sphere_epochs=30, flat_epochs=5, n_train=500, n_test=200, s2_channels=8,
                       so3_channels=16, sphere_lr=1e-2, sphere_norm=True, sphere_schedule="onecycle"),
     }),
-    # small: the recipe sized for 2 CPU cores on datasets/synthetic-small (issue #13; session
-    # 24's run: 1.7-1.9 s an object step with 8 segmentation frames, 2.0-2.25 s an epoch step with
-    # the segmentation on 8 of its 16 frames, 148 training minutes): 2,000 object steps, then 13
-    # epochs of 186 steps, lr 4e-3 as mini; validated
-    # at 5, 15, 30, 60 and 90 training minutes and at the end; the object CNN names each mask's
+    # small: the recipe sized to 2 h on 2 CPU cores on datasets/synthetic-small (issue #13; session
+    # 26: ~1.2 s an object step with 4 segmentation frames (session 25), 2.0-2.25 s an epoch step with
+    # the segmentation on 8 of its 16 frames): 3,000 object steps (~60 min), then 9 epochs of 186
+    # steps (~60 min), lr 4e-3 as mini (session 24: 2,000 object steps with 8 segmentation frames and
+    # 13 epochs, 148 training minutes); validated
+    # at 5, 15, 30, 60, 90 and 120 training minutes and at the end; the object CNN names each mask's
     # object as at mini (model.crop_classify; session 12). Measured: README, "The small profile";
     # results/small/.
     "small": _with_recipe({
@@ -97,8 +98,8 @@ PROFILE_TABLE: dict[str, dict[str, dict]] = {
         "graph": dict(grid_size=14, num_samples=400, hidden_dim=64, vote_cap=500, vote_seeds=64),
         "model": dict(crop_size=24, chamfer_points=500, loss_points=300, sampler="stratified",
                       global_feature=32, mask_depth_band=1.0, crop_classify=True),
-        "train": dict(epochs=13, lr=4e-3, object_steps=2000, object_seg_frames=8, seg_frames=8, val_every=0,
-                      val_minutes=(5.0, 15.0, 30.0, 60.0, 90.0)),
+        "train": dict(epochs=9, lr=4e-3, object_steps=3000, object_seg_frames=4, seg_frames=8, val_every=0,
+                      val_minutes=(5.0, 15.0, 30.0, 60.0, 90.0, 120.0)),
         "mnist": dict(lmax=6, sphere_epochs=20, flat_epochs=10, sphere_lr=1e-2, sphere_norm=True,
                       sphere_schedule="onecycle"),
     }),
