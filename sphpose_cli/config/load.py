@@ -50,11 +50,12 @@ SINCE_KEYS = ("data.inplane_rot_deg", "sphere.norm", "model.crop_input", "model.
               "model.centre_field", "loss.w_field", "model.graph_frame",
               "model.crop_classify", "model.class_seg_weight", "loss.w_cls", "train.object_lr_scale",
               "train.object_phase_lr_scale", "data.crop_shift", "data.crop_scale", "sphere.act_grid_beta",
+              "seg.centre_offsets", "loss.w_offset",
               # inference keys, but an older run infers as it did (its predictions reproduce)
               "model.hypothesis_twins", "model.hypothesis_colour", "model.base_centre",
               "graph.icp_visible", "graph.icp_start_corr_m", "model.t_align", "model.hypothesis_flips",
               "model.hypothesis_free_space", "model.rgb_translation",
-              "model.hypothesis_fit_points", "sphere.readout_mean_deg")
+              "model.hypothesis_fit_points", "sphere.readout_mean_deg", "seg.merge_centre")
 _ALWAYS_WRITTEN = (("model", "crop_size"), ("seg", "widths"), ("train", "epochs"), ("graph", "grid_size"))
 
 #: keys ``sphpose infer --set`` may change on a trained run: read after the weights (masks,
@@ -70,7 +71,8 @@ INFERENCE_KEYS = frozenset({
     "graph.vote_bandwidth_m",
     "graph.vote_cap", "graph.vote_seeds", "graph.vote_max_iter", "graph.fit_inlier_m",
     "graph.pnp_reproj_px", "graph.pnp_max_depth_ratio", "graph.mean_depth_m", "graph.eval_seed",
-    "graph.num_samples", "graph.poisson_candidates", "sphere.readout_grid", "sphere.readout_mean_deg"})
+    "graph.num_samples", "graph.poisson_candidates", "sphere.readout_grid", "sphere.readout_mean_deg",
+    "seg.merge_centre"})
 
 
 # --------------------------------------------------------------------------- dict round trip

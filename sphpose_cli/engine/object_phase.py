@@ -34,7 +34,7 @@ from sphpose_cli.geometry.torch_rotations import ray_rotation
 from sphpose_cli.model.centre_field import crop_points
 from sphpose_cli.model.crops import jitter_crops, object_geometry
 from sphpose_cli.model.object_losses import object_losses, total_loss
-from sphpose_cli.model.seg_loss import seg_loss
+from sphpose_cli.model.seg_loss import seg_losses
 from sphpose_cli.utils.progress import Progress
 
 
@@ -248,9 +248,10 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
         if frames is not None:
             batch = next(frames)
             dev = next(model.parameters()).device
-            logits = model.segment(batch["rgb"].to(dev), batch["depth"].to(dev))["logits"]
-            out["loss_seg"] = seg_loss(logits, batch["label"].to(dev), cfg.loss.seg_dice)
-            out["loss"] = out["loss"] + total_loss({"loss_seg": out["loss_seg"]}, cfg.loss)
+            seg = seg_losses(model.segment(batch["rgb"].to(dev), batch["depth"].to(dev)), batch, len(batch["rgb"]),
+                             cfg.loss)
+            out.update(seg)
+            out["loss"] = out["loss"] + total_loss(seg, cfg.loss)
         opt.zero_grad(set_to_none=True)
         out["loss"].backward()
         if tc.grad_clip > 0:

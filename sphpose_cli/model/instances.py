@@ -9,7 +9,8 @@ object CNN gets a class head (:class:`CropClassifier`, trained on the GT crops w
 
 1. candidates: every connected component of every class's argmax region with at least
    ``model.min_mask_px`` pixels (:func:`components_from_logits`; the paper's rule keeps only
-   each class's largest);
+   each class's largest); with ``seg.centre_offsets`` and ``seg.merge_centre``, the components
+   that vote for one centre joined;
 2. each candidate's crop through the object CNN and the class head: ``p_crop`` (n, J);
 3. one instance per class (the datasets' single-instance convention): the Hungarian assignment
    of candidates to classes (or to none) by ``log p_crop + model.class_seg_weight · log p_seg``
@@ -105,9 +106,11 @@ def image_objects(net, seg_out: dict, rgb: torch.Tensor, depth: torch.Tensor | N
     trim = depth is not None and m.use_depth and m.mask_depth_band > 0
     depth_np = depth[:, 0].cpu().numpy() if depth is not None else None
     band = {c: m.mask_depth_band * meta.diameters_m[meta.obj_of(c)] for c in range(1, meta.num_classes)}
+    off, merge = seg_out.get("offsets"), net.cfg.seg.merge_centre
     if net.classifier is None:
-        return predicted_masks(seg_out["logits"], m.min_mask_px, depth_np if trim else None, band if trim else None)
-    per_img = components_from_logits(seg_out["logits"], m.min_mask_px)
+        return predicted_masks(seg_out["logits"], m.min_mask_px, depth_np if trim else None, band if trim else None,
+                               off, merge)
+    per_img = components_from_logits(seg_out["logits"], m.min_mask_px, off, merge)
     cands = [dict(b=b, cls=c, mask=mk) for b, lst in enumerate(per_img) for c, mk, _ in lst]
     out: list[list[tuple[int, np.ndarray, float]]] = [[] for _ in per_img]
     if not cands:

@@ -1,5 +1,6 @@
-"""Object masks from the segmentation (inference): its connected components, per class the
-largest, optionally trimmed to the pixels whose depth agrees with the object."""
+"""Object masks from the segmentation (inference): its connected components (optionally those
+voting for one centre joined), per class the largest, optionally trimmed to the pixels whose
+depth agrees with the object."""
 
 from __future__ import annotations
 
@@ -28,12 +29,15 @@ def depth_consistent_mask(mask: np.ndarray, depth_m: np.ndarray, band_m: float, 
     return keep if keep.sum() >= min_px else mask
 
 
-def components_from_logits(logits: torch.Tensor, min_px: int) -> list[list[tuple[int, np.ndarray, np.ndarray]]]:
-    """Every connected component (4-connected) of every object class's argmax region.
+def components_from_logits(logits: torch.Tensor, min_px: int, offsets: torch.Tensor | None = None,
+                           merge: float = 0.0) -> list[list[tuple[int, np.ndarray, np.ndarray]]]:
+    """Every connected component (4-connected) of every object class's argmax region; with
+    ``offsets`` and ``merge`` > 0, those voting for one centre joined (:func:`merge_by_centre`).
 
     Args:
         logits: (B, J+1, H, W) segmentation logits (class 0 = background); min_px: smaller
-            components are dropped.
+            components are dropped; offsets: (B, 2, H, W) image widths (the segmentation's
+            ``offsets``) or None; merge: ``seg.merge_centre``.
     Returns:
         per image a list of ``(cls, mask (H, W) bool, p_seg (J,) float)``, largest first:
         the component's argmax class (1-based) and its mean probability of each object class.
@@ -54,21 +58,72 @@ def components_from_logits(logits: torch.Tensor, min_px: int) -> list[list[tuple
                     m = comp == k
                     cands.append((int(c), m, prob_np[b][1:][:, m].mean(axis=1)))
         cands.sort(key=lambda x: -int(x[1].sum()))
+        if offsets is not None and merge > 0:
+            cands = merge_by_centre(cands, offsets[b].detach().cpu().numpy(), merge)
         out.append(cands)
     return out
 
 
-def masks_from_logits(logits: torch.Tensor, min_px: int) -> list[list[tuple[int, np.ndarray, float]]]:
+def voted_centre(mask: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(2,) pixels: the per-coordinate median over ``mask``'s pixels of their votes ``(u + W du, v + W dv)``
+    (``offsets`` (2, H, W) in image widths, the segmentation's ``offsets``; u = column, v = row)."""
+    v, u = np.nonzero(mask)
+    W = offsets.shape[-1]
+    return np.array([np.median(u + W * offsets[0][v, u]), np.median(v + W * offsets[1][v, u])])
+
+
+def merge_by_centre(cands: list[tuple[int, np.ndarray, np.ndarray]], offsets: np.ndarray,
+                    frac: float) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """Join the candidate components that vote for one object's centre (``seg.merge_centre``; ours, issue #13).
+
+    Without depth the segmentation splits an object between classes of its colour (the yellow print
+    box's pieces called the drill): each piece is a component of its own, a fragment of the object.
+    From the largest down, a component joins the group whose anchor (the group's largest
+    component) votes the nearest centre (:func:`voted_centre`), if that is within ``frac`` × the
+    anchor's box side (the larger of its box's width and height, pixels); else it anchors a
+    group of its own. A group's mask is its members' union, its ``p_seg`` their pixel-weighted mean
+    and its class the argmax of that.
+
+    Args:
+        cands: one image's ``(cls, mask (H, W) bool, p_seg (J,))``, largest first
+            (:func:`components_from_logits`); offsets: (2, H, W) image widths; frac: ≥ 0.
+    Returns:
+        the groups in the same format, largest first.
+    """
+    groups: list[dict] = []
+    for c, m, p in cands:
+        centre = voted_centre(m, offsets)
+        best, best_d = None, np.inf
+        for g in groups:
+            d = float(np.linalg.norm(centre - g["centre"]))
+            if d <= frac * g["side"] and d < best_d:
+                best, best_d = g, d
+        if best is None:
+            rows, cols = np.nonzero(m)
+            side = float(max(rows.max() - rows.min(), cols.max() - cols.min()) + 1)
+            groups.append(dict(centre=centre, side=side, mask=m.copy(), wsum=p * m.sum(), n=int(m.sum())))
+        else:
+            best["mask"] |= m
+            best["wsum"] = best["wsum"] + p * m.sum()
+            best["n"] += int(m.sum())
+    out = [(int(np.argmax(g["wsum"])) + 1, g["mask"], g["wsum"] / g["n"]) for g in groups]
+    out.sort(key=lambda x: -int(x[1].sum()))
+    return out
+
+
+def masks_from_logits(logits: torch.Tensor, min_px: int, offsets: torch.Tensor | None = None,
+                      merge: float = 0.0) -> list[list[tuple[int, np.ndarray, float]]]:
     """Object masks from segmentation logits: per class its largest connected component (the paper's rule).
 
     Args:
-        logits: (B, N+1, H, W). min_px: components smaller than this are dropped.
+        logits: (B, N+1, H, W). min_px: components smaller than this are dropped. offsets, merge:
+            as :func:`components_from_logits`.
     Returns:
         per image a list of ``(cls, mask (H, W) bool, score)`` by class, score = mean class
         probability over the mask.
     """
     out = []
-    for cands in components_from_logits(logits, min_px):
+    for cands in components_from_logits(logits, min_px, offsets, merge):
         best: dict[int, tuple[int, np.ndarray, float]] = {}
         for c, m, p_seg in cands:                      # largest first
             best.setdefault(c, (c, m, float(p_seg[c - 1])))
@@ -77,17 +132,19 @@ def masks_from_logits(logits: torch.Tensor, min_px: int) -> list[list[tuple[int,
 
 
 def predicted_masks(logits: torch.Tensor, min_px: int, depth_m: np.ndarray | None = None,
-                    band_m: dict[int, float] | None = None) -> list[list[tuple[int, np.ndarray, float]]]:
+                    band_m: dict[int, float] | None = None, offsets: torch.Tensor | None = None,
+                    merge: float = 0.0) -> list[list[tuple[int, np.ndarray, float]]]:
     """The detections of a batch: :func:`masks_from_logits`, then (with ``depth_m`` and
     ``band_m``) :func:`depth_consistent_mask` per mask; masks left empty are dropped.
 
     Args:
         logits: (B, N+1, H, W). min_px: smallest mask, pixels. depth_m: (B, H, W) metres or None.
-        band_m: class index → depth band, metres, or None (no depth trimming).
+        band_m: class index → depth band, metres, or None (no depth trimming). offsets, merge: as
+            :func:`components_from_logits`.
     Returns:
         per image a list of ``(cls, mask (H, W) bool, score)``.
     """
-    per_img = masks_from_logits(logits, min_px)
+    per_img = masks_from_logits(logits, min_px, offsets, merge)
     if depth_m is None or band_m is None:
         return per_img
     per_img = [[(c, depth_consistent_mask(mk, depth_m[b], band_m[c], min_px), s) for c, mk, s in lst]

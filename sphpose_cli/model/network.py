@@ -55,7 +55,7 @@ from sphpose_cli.model.instances import CropClassifier, as_bool_mask, image_obje
 from sphpose_cli.model.masks import foreground
 from sphpose_cli.model.meta import DatasetMeta
 from sphpose_cli.model.poses import final_pose
-from sphpose_cli.model.seg_loss import seg_loss
+from sphpose_cli.model.seg_loss import seg_losses
 from sphpose_cli.model.segmentation import SegmentationNet
 from sphpose_cli.model.sphere import build_rotation_head
 from sphpose_cli.model.symmetry import SymmetryGroup, group_members
@@ -272,8 +272,9 @@ class PoseNet(nn.Module):
     def forward(self, batch: dict) -> dict:
         """Training losses for a batch in the loader's format (docs/network.md, "Batch").
 
-        Returns scalars ``loss`` (weighted sum), ``loss_seg``, ``loss_sph``, ``loss_cd``,
-        ``loss_kp`` and, when a direct-parameter head is trained, ``loss_param``.
+        Returns scalars ``loss`` (weighted sum), ``loss_seg`` (and ``loss_offset`` with
+        ``seg.centre_offsets``), ``loss_sph``, ``loss_cd``, ``loss_kp`` and, when a direct-parameter head is
+        trained, ``loss_param``.
         """
         cfg, m, w = self.cfg, self.cfg.model, self.cfg.loss
         rgb = batch["rgb"]
@@ -282,7 +283,6 @@ class PoseNet(nn.Module):
         # first train.seg_frames frames only (their class maps are the segmentation loss)
         depth_in = batch.get("depth")
         seg_out = self.segment(rgb[:n_seg], None if depth_in is None else depth_in[:n_seg].to(rgb.device))
-        loss_seg = seg_loss(seg_out["logits"], batch["label"][:n_seg].to(rgb.device), w.seg_dice)
         zero = seg_out["logits"].sum() * 0.0
         objs = [dict(b=b, cls=int(inst["cls"]), obj_id=int(inst["obj_id"]), mask=as_bool_mask(inst["mask"]),
                      R=inst["R_m2c"], t=inst["t_m2c"])
@@ -292,7 +292,7 @@ class PoseNet(nn.Module):
         if m.max_train_instances and len(objs) > m.max_train_instances:
             keep = np.sort(rng.choice(len(objs), m.max_train_instances, replace=False))
             objs = [objs[i] for i in keep]
-        losses = {"loss_seg": loss_seg, "loss_sph": zero, "loss_cd": zero, "loss_kp": zero}
+        losses = {**seg_losses(seg_out, batch, n_seg, w), "loss_sph": zero, "loss_cd": zero, "loss_kp": zero}
         has_param = self.baseline is not None or (self.decoder is not None and self.decoder.param_head is not None)
         if has_param:
             losses["loss_param"] = zero

@@ -1,4 +1,5 @@
-"""The segmentation loss: per-pixel cross-entropy (the paper's), optionally plus a soft Dice term."""
+"""The segmentation losses: per-pixel cross-entropy (the paper's), optionally plus a soft Dice term, and
+(``seg.centre_offsets``; ours) the L1 loss of each object pixel's vote for its object's centre."""
 
 from __future__ import annotations
 
@@ -43,3 +44,67 @@ def seg_loss(logits: torch.Tensor, label: torch.Tensor, w_dice: float = 0.0) -> 
     if w_dice > 0:
         loss = loss + w_dice * soft_dice_loss(logits, label)
     return loss
+
+
+def centre_offset_targets(instances: list[list[dict]], K: torch.Tensor, H: int, W: int
+                          ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per pixel, the 2D offset to the projected centre of the object it shows (``seg.centre_offsets``).
+
+    The centre of instance ``t_m2c`` projects to ``(u_c, v_c) = (K t)[:2] / (K t)[2]`` (pixels,
+    integer coordinates at pixel centres: column j is u = j); the target of a pixel (row i,
+    column j) of its visible mask is ``((u_c − j) / W, (v_c − i) / W)``, in image widths. Later
+    instances of a frame overwrite earlier ones where masks overlap (the loader's masks do not).
+
+    Args:
+        instances: per image a list of dicts with ``mask`` (H, W) bool and ``t_m2c`` (3,) metres
+            (the loader's); K: (B, 3, 3) pixels; H, W: the image size.
+    Returns:
+        ``target`` (B, 2, H, W) float32, image widths, and ``valid`` (B, H, W) bool: the pixels
+        of an instance.
+    """
+    B = len(instances)
+    target = torch.zeros(B, 2, H, W)
+    valid = torch.zeros(B, H, W, dtype=torch.bool)
+    v, u = torch.meshgrid(torch.arange(H, dtype=torch.float32), torch.arange(W, dtype=torch.float32), indexing="ij")
+    for b, lst in enumerate(instances):
+        Kb = torch.as_tensor(K[b], dtype=torch.float32).cpu()
+        for inst in lst:
+            m = torch.as_tensor(inst["mask"]).bool().cpu()
+            if not bool(m.any()):
+                continue
+            p = Kb @ torch.as_tensor(inst["t_m2c"], dtype=torch.float32).cpu()
+            uc, vc = p[0] / p[2], p[1] / p[2]
+            target[b, 0][m] = (uc - u[m]) / W
+            target[b, 1][m] = (vc - v[m]) / W
+            valid[b] |= m
+    return target, valid
+
+
+def offset_loss(offsets: torch.Tensor, instances: list[list[dict]], K: torch.Tensor) -> torch.Tensor:
+    """L1 error of the centre offsets over the objects' pixels (Panoptic-DeepLab's offset loss).
+
+    Args:
+        offsets: (B, 2, H, W) image widths (the segmentation's ``offsets``); instances, K: as
+            :func:`centre_offset_targets`.
+    Returns:
+        () float tensor, image widths: the mean over the valid pixels of |du| + |dv|; 0 (with
+        a gradient path) when no pixel shows an object.
+    """
+    B, _, H, W = offsets.shape
+    target, valid = centre_offset_targets(instances, K, H, W)
+    target, valid = target.to(offsets.device, offsets.dtype), valid.to(offsets.device)
+    if not bool(valid.any()):
+        return offsets.sum() * 0.0
+    err = (offsets - target).abs().sum(1)
+    return err[valid].mean()
+
+
+def seg_losses(seg_out: dict, batch: dict, n: int, w) -> dict:
+    """The segmentation's loss terms for the first ``n`` frames of a loader ``batch``:
+    ``loss_seg`` (:func:`seg_loss` with ``w.seg_dice``) and, when the network votes centres
+    (``seg_out["offsets"]``), ``loss_offset`` (:func:`offset_loss`)."""
+    logits = seg_out["logits"]
+    out = {"loss_seg": seg_loss(logits, batch["label"][:n].to(logits.device), w.seg_dice)}
+    if seg_out.get("offsets") is not None:
+        out["loss_offset"] = offset_loss(seg_out["offsets"], batch["instances"][:n], batch["K"][:n])
+    return out

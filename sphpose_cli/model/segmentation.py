@@ -5,7 +5,8 @@ ResNet (layer3 dilation 2, layer4 dilation 4, output stride 8), a pyramid-poolin
 bins (1, 2, 3, 6), three ×2 upsampling stages and two 1×1 heads: ``final_seg`` (N + 1 class
 logits) and ``final`` (per-pixel features). Multi-scale feature taps at strides 8, 4, 2 and 1.
 Ours beyond the template (``SegConfig.skip``): each upsampling stage concatenates the encoder
-map of the same stride (layer1 at 1/4, the stem at 1/2), which sharpens the masks on small data.
+map of the same stride (layer1 at 1/4, the stem at 1/2), which sharpens the masks on small data;
+with ``SegConfig.centre_offsets`` a third head votes each pixel's object centre in the image.
 
 Parameter names of the encoder follow torchvision's ``resnet18`` (``conv1``, ``bn1``,
 ``layer1.0.conv1`` …, ``layer2.0.downsample.0``), so :func:`load_backbone_weights` loads a
@@ -131,7 +132,9 @@ class SegmentationNet(nn.Module):
     forward(rgb (B, 3, H, W) float in [0, 1], depth (B, 1, H, W) metres, only with
     ``cfg.in_depth``) → dict:
         ``logits`` (B, N+1, H, W); ``feat`` (B, feat_channels, H/h, W/h) with h = ``head_stride``,
-        the ``final`` features; ``taps`` list of (B, C_s, ⌈H/s⌉, ⌈W/s⌉) for s in ``cfg.taps``
+        the ``final`` features; with ``cfg.centre_offsets`` ``offsets`` (B, 2, H, W), each pixel's
+        (du, dv) to its object's projected centre in image widths (:mod:`~sphpose_cli.model.seg_loss`);
+        ``taps`` list of (B, C_s, ⌈H/s⌉, ⌈W/s⌉) for s in ``cfg.taps``
         (8: PSP output, 4, 2: the upsampling stages, 1: ``feat``, at 1/h); ``tap_channels`` is the
         matching list of C_s. Every map covers the whole image: sample them with coordinates
         normalised by the image size (H, W), never by the map's own size.
@@ -155,6 +158,7 @@ class SegmentationNet(nn.Module):
         self.final = nn.Sequential(nn.Conv2d(c_head, cfg.feat_channels, 1), nn.ReLU(inplace=True)) \
             if features else None
         self.final_seg = nn.Conv2d(c_head, num_classes, 1)
+        self.final_off = nn.Conv2d(c_head, 2, 1) if cfg.centre_offsets else None
         by_stride = {8: cfg.psp_channels, 4: u1, 2: u2, 1: cfg.feat_channels}
         for s in cfg.taps:
             if s not in by_stride:
@@ -181,11 +185,16 @@ class SegmentationNet(nn.Module):
         p1 = self.up3(p2, (H, W)) if self.up3 is not None else p2
         feat = self.final(p1) if self.final is not None else None
         logits = self.final_seg(p1)
+        off = self.final_off(p1) if self.final_off is not None else None
         if logits.shape[-2:] != (H, W):
             logits = F.interpolate(logits, size=(H, W), mode="bilinear", align_corners=False)
+            off = F.interpolate(off, size=(H, W), mode="bilinear", align_corners=False) if off is not None else None
         maps = {8: p8, 4: p4, 2: p2, 1: feat}
-        return {"logits": logits, "feat": feat, "taps": [maps[s] for s in self.cfg.taps] if feat is not None else [],
-                "tap_channels": list(self.tap_channels)}
+        out = {"logits": logits, "feat": feat, "taps": [maps[s] for s in self.cfg.taps] if feat is not None else [],
+               "tap_channels": list(self.tap_channels)}
+        if off is not None:
+            out["offsets"] = off
+        return out
 
 
 #: depth channels of ``seg.in_depth``: relative depth in units of this many metres, clipped to ±DEPTH_CLIP

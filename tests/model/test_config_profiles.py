@@ -41,8 +41,11 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: small 9bd0794afa73, paper 379e9339b785. Before sphere.act_grid_beta (session 22): mini 1aa26562b43c,
 #: small 11578d9a28e4, paper 3e510a7d4949. Before the mini profile's 48² zoom-in crops and 1,500
 #: object steps (session 23): mini 75c7d7b5168d. Before the small profile's crop jitter and readout
-#: (session 24): small 272f7326d25b.
-HASHES = {"mini": "3218c292478a", "small": "603bf9c29394", "paper": "93f995657d8a"}
+#: (session 24): small 272f7326d25b. Before the small profile's 2-hour sizing (3,000 object steps with 4
+#: segmentation frames, 9 epochs, a 120-minute mark; session 26): small 603bf9c29394. Before the
+#: segmentation's centre votes (seg.centre_offsets, seg.merge_centre, loss.w_offset; session 26): mini
+#: 3218c292478a, small 2bc21f31ae47, paper 93f995657d8a.
+HASHES = {"mini": "dec775de284a", "small": "be9e8ce5cc7b", "paper": "7ce26b7a3e0a"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
@@ -58,8 +61,9 @@ HASHES = {"mini": "3218c292478a", "small": "603bf9c29394", "paper": "93f995657d8
 #: before model.rgb_translation and model.hypothesis_fit_points: mini 56b6481754f8, small 4912cb6a6d74,
 #: paper 3efb088df36e; before sphere.readout_mean_deg: mini db6321b3df1d, small 695ae1d04571, paper 7d317fcac312;
 #: before train.object_phase_lr_scale: mini 015d9ae18bbe, small 61c4716d2e48, paper 379e9339b785;
-#: before sphere.act_grid_beta: mini c67c0a987f94, small 056526796f9f, paper 3e510a7d4949)
-OLD_HASHES = {"mini": "4ccf956965a6", "small": "9562a28cfe5d", "paper": "93f995657d8a"}
+#: before sphere.act_grid_beta: mini c67c0a987f94, small 056526796f9f, paper 3e510a7d4949;
+#: before seg.centre_offsets: mini 4ccf956965a6, small 9562a28cfe5d, paper 93f995657d8a)
+OLD_HASHES = {"mini": "b02d2e6cc31a", "small": "0ef8e3e94366", "paper": "7ce26b7a3e0a"}
 
 
 #: the CPU profiles' training recipe (issue #13): zoom-in crops of the image through an object CNN,
@@ -87,10 +91,10 @@ MINI_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 150
                "sphere.act_grid_beta": 10,
                # 48² zoom-in crops (session 23)
                "model.zoom_size": 48}
-SMALL_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 2000, "train.object_seg_frames": 8,
-                "train.epochs": 13,
+SMALL_RECIPE = {**_RECIPE, "model.crop_classify": True, "train.object_steps": 3000, "train.object_seg_frames": 4,
+                "train.epochs": 9,
                 "train.lr": 0.004, "train.seg_frames": 8, "train.val_every": 0,
-                "train.val_minutes": [5.0, 15.0, 30.0, 60.0, 90.0]}
+                "train.val_minutes": [5.0, 15.0, 30.0, 60.0, 90.0, 120.0]}
 #: fields added since the golden, with their default in every profile (issue #13: hypotheses
 #: verified by depth, inference-time, 1 = the paper's pipeline; symmetry-aware / soft rotation
 #: targets, "none" / 0 = the paper's loss)
@@ -135,7 +139,9 @@ NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.h
               # the object phase's rate for the object branches (session 20; 1 = train.lr)
               "train.object_phase_lr_scale": 1.0,
               # the nonlinearity's grid size in beta (session 22; 0 = act_grid, the paper's cube)
-              "sphere.act_grid_beta": 0}
+              "sphere.act_grid_beta": 0,
+              # the segmentation's centre votes and the fragments they join (session 26; off by default)
+              "seg.centre_offsets": False, "loss.w_offset": 1.0, "seg.merge_centre": 0.0}
 #: deliberate changes of the CPU profiles since the golden (issue #13: the training recipe that
 #: learns poses in the demo's budget; docs/network.md, "What our own choices bought")
 PROFILE_CHANGES = {"mini": MINI_RECIPE, "small": SMALL_RECIPE, "paper": {}}

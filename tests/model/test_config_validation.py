@@ -56,6 +56,7 @@ def test_each_rule_gives_one_line_naming_the_key(text, message):
     (["sphere.so3_channels=8,8"], "sphere.so3_channels", "must end with 1"),
     (["sphere.act_grid_beta=8"], "sphere.act_grid_beta", "must be >= 10"),   # mini: 2 lmax + 2
     (["graph.pnp_max_depth_ratio=0.5"], "graph.pnp_max_depth_ratio", "must be >= 1"),
+    (["seg.merge_centre=0.25"], "seg.merge_centre", "needs seg.centre_offsets=true"),
 ])
 def test_rules_between_fields(overrides, key, rule):
     assert rule in _raises(key, overrides)

@@ -1,5 +1,6 @@
 """Which object each segmentation component is (``model.crop_classify``, ``model/instances.py``):
-candidates, the assignment (hand-computed), the wiring into inference, the class head's training."""
+candidates, the assignment (hand-computed), the wiring into inference, the class head's training;
+components joined by their voted centres (``seg.merge_centre``)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import torch
 from sphpose_cli.engine.object_phase import object_phase_losses, run_object_phase
 from sphpose_cli.model.instances import (MIN_LIKELIHOOD_RATIO, CropClassifier, assign_classes,
                                          image_objects)
-from sphpose_cli.model.masks import components_from_logits, predicted_masks
+from sphpose_cli.model.masks import components_from_logits, merge_by_centre, predicted_masks, voted_centre
 from sphpose_cli.model.network import build_model
 from tests.model.test_centre_field import _objs, crop_cache
 
@@ -147,3 +148,47 @@ def test_network_class_head_trains_in_both_phases_and_runs_at_inference(tiny):
     assert build_model(tiny.config(*ZOOM[:-1]), tiny.meta()).classifier is None
     # ignored without the object CNN (the paper's feature crops): nothing to classify with
     assert build_model(tiny.config("model.crop_classify=true"), tiny.meta()).classifier is None
+
+
+def _votes_for(centres: dict, label: np.ndarray, W: int) -> np.ndarray:
+    """(2, H, W) offsets (image widths): each pixel of region ``k`` of ``label`` votes ``centres[k]`` (u, v)."""
+    H = label.shape[0]
+    v, u = np.mgrid[0:H, 0:W].astype(float)
+    off = np.zeros((2, H, W))
+    for k, (uc, vc) in centres.items():
+        m = label == k
+        off[0][m], off[1][m] = (uc - u[m]) / W, (vc - v[m]) / W
+    return off
+
+
+def test_merge_by_centre_joins_the_fragments_of_one_object_only():
+    # an object split between class 1 (rows 0-3, cols 0-3: 16 px) and class 2 (rows 0-3, col 4: 4 px), both
+    # voting (2.5, 1.5); a class-2 object apart (rows 6-7, cols 6-9: 8 px) voting its own centre (7.5, 6.5)
+    label = np.zeros((8, 10), np.int64)
+    label[0:4, 0:4] = 1
+    label[0:4, 4] = 2
+    label[6:8, 6:10] = 2
+    lg = _logits(label, 3)
+    region = label.copy()
+    region[6:8, 6:10] = 3                              # the second class-2 component votes elsewhere
+    off = _votes_for({1: (2.5, 1.5), 2: (2.5, 1.5), 3: (7.5, 6.5)}, region, 10)
+    cands = components_from_logits(lg, 1)[0]
+    assert [int(m.sum()) for _, m, _ in cands] == [16, 8, 4]
+    merged = merge_by_centre(cands, off, 0.25)
+    assert [(c, int(m.sum())) for c, m, _ in merged] == [(1, 20), (2, 8)]
+    whole = np.zeros(label.shape, bool)
+    whole[0:4, 0:5] = True
+    assert np.array_equal(merged[0][1], whole)
+    # p_seg: pixel-weighted, (16 · (.6, .2) + 4 · (.2, .6)) / 20
+    np.testing.assert_allclose(merged[0][2], [(16 * 0.6 + 4 * 0.2) / 20, (16 * 0.2 + 4 * 0.6) / 20], atol=1e-6)
+    np.testing.assert_allclose(voted_centre(cands[2][1], off), [2.5, 1.5])
+    # the 4-px piece votes 4 px off the anchor's centre: apart at frac 0.2 (box side 4: 0.8 px), joined at 1.5
+    far = _votes_for({1: (2.5, 1.5), 2: (6.5, 1.5), 3: (7.5, 6.5)}, region, 10)
+    assert [int(m.sum()) for _, m, _ in merge_by_centre(cands, far, 0.2)] == [16, 8, 4]
+    assert [int(m.sum()) for _, m, _ in merge_by_centre(cands, far, 1.5)] == [20, 8]
+    # through components_from_logits (the network's path): merge 0 leaves the components as they are
+    off_t = torch.from_numpy(off)[None].float()
+    assert [int(m.sum()) for _, m, _ in components_from_logits(lg, 1, off_t, 0.25)[0]] == [20, 8]
+    assert [int(m.sum()) for _, m, _ in components_from_logits(lg, 1, off_t, 0.0)[0]] == [16, 8, 4]
+    # the paper's rule then keeps class 1's merged mask whole
+    assert [int(m.sum()) for _, m, _ in predicted_masks(lg, 1, offsets=off_t, merge=0.25)[0]] == [20, 8]

@@ -10,6 +10,7 @@ import torch
 from sphpose_cli.geometry.rotations import is_rotation
 from sphpose_cli.model.instances import as_bool_mask
 from sphpose_cli.model.network import STAGES, build_model
+from sphpose_cli.model.seg_loss import centre_offset_targets
 
 VARIANTS = {
     "paper": [],
@@ -27,6 +28,7 @@ VARIANTS = {
     "anchored": ["model.kp_anchor=true", "sphere.norm=true"],
     "zoom_plane_anchored": ["model.crop_input=image", "model.zoom_size=16", "model.zoom_widths=4,4,8",
                             "model.kp_anchor=true", "model.use_depth=false", "model.rgb_translation=silhouette"],
+    "centre_offsets": ["seg.centre_offsets=true", "seg.merge_centre=0.25"],
 }
 
 
@@ -126,6 +128,39 @@ def test_predicted_masks_path_runs(tiny):
     assert sorted(d.obj_id for d in dets[0]) == [1, 5]
     m = [d for d in dets[0] if d.obj_id == 1][0].mask
     assert np.array_equal(m, batch["instances"][0][0]["mask"].numpy())
+
+
+def test_centre_offsets_loss_weight_and_merged_fragments(tiny):
+    """``seg.centre_offsets``: ``loss_offset`` is reported and weighted by ``loss.w_offset`` alone; at
+    inference a fragment the segmentation gives the other class joins its object (``seg.merge_centre``)."""
+    zeros = [f"loss.{w}=0" for w in WEIGHTS.values()]
+    out = _train_step(tiny, ["seg.centre_offsets=true", "loss.w_offset=0"] + zeros)[2]
+    assert out["loss"] == 0 and out["loss_offset"] > 0
+    one = _train_step(tiny, ["seg.centre_offsets=true", "loss.w_offset=1"] + zeros)[2]
+    assert torch.equal(one["loss"], one["loss_offset"]) and torch.equal(one["loss_offset"], out["loss_offset"])
+    batch = tiny.batch()
+    label = batch["label"].clone()
+    label[0, 8:26, 20:26] = 2                       # the right 6 columns of object 1 (class 1) called class 2
+    target, _ = centre_offset_targets(batch["instances"], batch["K"], 48, 64)
+
+    def dets(merge):
+        torch.manual_seed(0)
+        net = build_model(tiny.config("model.min_mask_px=1", "seg.centre_offsets=true", f"seg.merge_centre={merge}"),
+                          tiny.meta())
+        orig = net.seg.forward
+
+        def fake(rgb, depth=None):
+            o = orig(rgb, depth)
+            o["logits"] = 10.0 * torch.nn.functional.one_hot(label, 3).permute(0, 3, 1, 2).float()
+            o["offsets"] = target
+            return o
+
+        net.seg.forward = fake
+        return {d.obj_id: d.mask for d in net.predict(batch["rgb"], batch["depth"], batch["K"])[0]}
+
+    gt = batch["instances"][0][0]["mask"].numpy()
+    assert np.array_equal(dets(0.25)[1], gt) and np.array_equal(dets(0.25)[5], batch["instances"][0][1]["mask"].numpy())
+    assert dets(0.0)[1].sum() == gt.sum() - 18 * 6
 
 
 @pytest.mark.parametrize("extra", [[], ["model.regression=cnn"], ["model.target=parameter"],

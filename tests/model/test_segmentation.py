@@ -132,3 +132,11 @@ def test_in_depth_backbone_weights_pad_depth_filters_with_zeros(tmp_path):
     load_backbone_weights(net, tmp_path / "r18.pth")
     w = net.encoder.conv1.weight
     assert torch.equal(w[:, :3], sd["conv1.weight"]) and torch.equal(w[:, 3:], torch.zeros_like(w[:, 3:]))
+
+
+@pytest.mark.parametrize("head_stride", [1, 2])
+def test_centre_offsets_head_full_resolution_and_off_by_default(head_stride):
+    cfg = SegConfig(**{**SMALL.__dict__, "centre_offsets": True, "head_stride": head_stride})
+    out = SegmentationNet(cfg, num_classes=4).eval()(torch.rand(2, 3, 47, 61))
+    assert out["offsets"].shape == (2, 2, 47, 61) and out["logits"].shape == (2, 4, 47, 61)
+    assert "offsets" not in SegmentationNet(SMALL, num_classes=4).eval()(torch.rand(1, 3, 48, 64))
