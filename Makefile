@@ -46,7 +46,8 @@ test-slow: install
 demo: install
 	$(PY) scripts/demo.py
 
-# the small profile end to end (~2 h on 2 cores: training 1 h 42 min): render, train, infer, score -> results/small
+# the small profile end to end (~2.5 h on 2 cores: training ~2 h 5 min, the test passes ~25 min): render, train,
+# infer, score -> results/small
 small: install
 	$(PY) scripts/demo.py --profile small
 

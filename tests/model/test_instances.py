@@ -83,7 +83,8 @@ def _fake_net(p_crop=None, **model):
         calls.append([o["cls"] for o in objs])
         return np.asarray(p_crop, float)
 
-    return SimpleNamespace(cfg=SimpleNamespace(model=m), meta=meta, classifier=None if p_crop is None else object(),
+    return SimpleNamespace(cfg=SimpleNamespace(model=m, seg=SimpleNamespace(merge_centre=0.0)), meta=meta,
+                           classifier=None if p_crop is None else object(),
                            class_probs=class_probs, calls=calls)
 
 
