@@ -101,12 +101,11 @@ def merge_by_centre(cands: list[tuple[int, np.ndarray, np.ndarray]], offsets: np
         if best is None:
             rows, cols = np.nonzero(m)
             side = float(max(rows.max() - rows.min(), cols.max() - cols.min()) + 1)
-            groups.append(dict(centre=centre, side=side, mask=m.copy(), wsum=p * m.sum(), n=int(m.sum())))
+            groups.append(dict(centre=centre, side=side, mask=m.copy(), wsum=p * m.sum()))
         else:
             best["mask"] |= m
             best["wsum"] = best["wsum"] + p * m.sum()
-            best["n"] += int(m.sum())
-    out = [(int(np.argmax(g["wsum"])) + 1, g["mask"], g["wsum"] / g["n"]) for g in groups]
+    out = [(int(np.argmax(g["wsum"])) + 1, g["mask"], g["wsum"] / g["mask"].sum()) for g in groups]
     out.sort(key=lambda x: -int(x[1].sum()))
     return out
 

@@ -159,7 +159,8 @@ def test_centre_offsets_loss_weight_and_merged_fragments(tiny):
         return {d.obj_id: d.mask for d in net.predict(batch["rgb"], batch["depth"], batch["K"])[0]}
 
     gt = batch["instances"][0][0]["mask"].numpy()
-    assert np.array_equal(dets(0.25)[1], gt) and np.array_equal(dets(0.25)[5], batch["instances"][0][1]["mask"].numpy())
+    merged = dets(0.25)
+    assert np.array_equal(merged[1], gt) and np.array_equal(merged[5], batch["instances"][0][1]["mask"].numpy())
     assert dets(0.0)[1].sum() == gt.sum() - 18 * 6
 
 
