@@ -68,6 +68,10 @@ class ModelConfig(Section):
     hypothesis_colour: weight (≥ 0) of the colour term that picks among a candidate's twins: the
         fraction of observed points explained within ``hypothesis_inlier_m`` and within
         ``hypothesis_colour_tol`` (> 0) of the model's chromaticity (``rgb / (r + g + b)``) there.
+    twin_check: with depth and ``hypotheses = 1``, the pipeline's pose alone goes through the
+        verification: its geometric twins (``hypothesis_twins``) picked among by colour, its half
+        turns (``hypothesis_flips``) ranked by depth; a chosen twin or flip is ICP-fitted (ours,
+        issue #13; off = the paper's pipeline).
     crop_input: what the per-object stage reads (ours, issue #13): ``features`` (a
         ``crop_size``² crop of the segmentation CNN's per-pixel features, the paper's) |
         ``image`` (a ``zoom_size``² zoom-in crop of RGB + mask + depth through a small object
@@ -141,6 +145,7 @@ class ModelConfig(Section):
     hypothesis_visible: bool = False
     hypothesis_flips: int = 0
     hypothesis_fit_points: int = 0
+    twin_check: bool = False
     crop_input: str = "features"
     zoom_size: int = 64
     zoom_widths: tuple[int, int, int] = (16, 48, 64)
@@ -162,7 +167,7 @@ class ModelConfig(Section):
             check.one_of(k(name), getattr(self, name), allowed)
         for name in ("use_sphere", "use_depth", "refine", "icp", "oracle_masks", "coarse_feature",
                      "kp_relative", "t_from_centre", "kp_anchor", "base_spatial", "centre_field", "crop_classify",
-                     "hypothesis_twins", "hypothesis_visible"):
+                     "hypothesis_twins", "hypothesis_visible", "twin_check"):
             check.flag(k(name), getattr(self, name))
         check.at_least(k("crop_size"), self.crop_size, 4)
         check.at_least(k("hypotheses"), self.hypotheses, 1)

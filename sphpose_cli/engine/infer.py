@@ -308,7 +308,8 @@ def infer_split(run: LoadedRun, data: Path, split: str, out_csv: Path, progress:
     ck = {"dataset": {"obj_ids": list(run.meta.obj_ids), "name": run.meta.dataset_name}}
     check_compatible(ck, run.checkpoint, signature=dataset_signature(ds))
     m = run.cfg.model
-    if m.hypotheses > 1 and m.hypothesis_twins and m.hypothesis_colour > 0 and hasattr(run.model.meta, "with_colours"):
+    verified = m.hypotheses > 1 or m.twin_check
+    if verified and m.hypothesis_twins and m.hypothesis_colour > 0 and hasattr(run.model.meta, "with_colours"):
         run.model.meta.with_colours(ds)   # a run from before the meta kept its models' colours
     frames = split_frames(ds, [split])
     if not frames:

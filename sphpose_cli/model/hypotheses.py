@@ -84,6 +84,23 @@ def hypothesis_rotations(rot_head, out: dict, cfg) -> list[np.ndarray]:
     return [torch.cat([R_c[i, None], R_ray[i] @ grid[c[1:]]]).numpy() for i, c in enumerate(cells)]
 
 
+def verification_rotations(rot_head, out: dict, cfg, n: int, use_depth: bool) -> list[np.ndarray] | None:
+    """The rotations the verification weighs against each of the ``n`` objects' pipeline pose, or
+    None when there is no verification (the paper's pipeline).
+
+    ``model.hypotheses > 1`` (with depth, or without it with ``model.rgb_translation=silhouette``)
+    and a spherical head: :func:`hypothesis_rotations`. Else, with depth and ``model.twin_check``:
+    per object a (0, 3, 3) array — no hypothesis, so :func:`verified_pose` weighs the pipeline's pose
+    against its own twins and half turns only.
+    """
+    m = cfg.model
+    if m.hypotheses > 1 and (use_depth or m.rgb_translation == "silhouette") and hasattr(rot_head, "top_cells"):
+        return hypothesis_rotations(rot_head, out, cfg)
+    if m.twin_check and use_depth:
+        return [np.zeros((0, 3, 3))] * n
+    return None
+
+
 def depth_fitness(tree: cKDTree, obs: np.ndarray, R: np.ndarray, t: np.ndarray,
                   inlier_m: float) -> tuple[float, float]:
     """How well the pose (R, t) explains the observed points.

@@ -50,7 +50,7 @@ from sphpose_cli.model.detection import STAGES, Detection
 from sphpose_cli.model.graph import GraphDecoder, PointHead, build_graph_input, stack_graph_field, vertex_inputs
 from sphpose_cli.model.graph.anchor_frame import ANCHOR_CHANNELS, anchor_misfit, anchored_offsets, surface_tensors
 from sphpose_cli.model.heads import BaselineHead, GlobalContext, baseline_pose
-from sphpose_cli.model.hypotheses import hypothesis_rotations
+from sphpose_cli.model.hypotheses import verification_rotations
 from sphpose_cli.model.instances import CropClassifier, as_bool_mask, image_objects
 from sphpose_cli.model.masks import foreground
 from sphpose_cli.model.meta import DatasetMeta
@@ -352,8 +352,8 @@ class PoseNet(nn.Module):
             last[0] = now
 
         out = self._objects(seg_out, objs, K, depth_np, np.random.default_rng(cfg.graph.eval_seed), tick, rgb=rgb)
-        if m.hypotheses > 1 and (use_d or m.rgb_translation == "silhouette") and hasattr(self.rot_head, "top_cells"):
-            out["R_hyp"] = hypothesis_rotations(self.rot_head, out, cfg)  # verified (depth or mask) in final_pose
+        if (R_hyp := verification_rotations(self.rot_head, out, cfg, len(objs), use_d)) is not None:
+            out["R_hyp"] = R_hyp  # verified (depth or mask) in final_pose
         K_np = K.detach().cpu().double().numpy()
         colour = "R_hyp" in out and m.hypothesis_twins and m.hypothesis_colour > 0 and self.meta.model_colours
         rgb_np = rgb.detach().cpu().permute(0, 2, 3, 1).numpy() if colour else None

@@ -44,8 +44,9 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: (session 24): small 272f7326d25b. Before the small profile's 2-hour sizing (3,000 object steps with 4
 #: segmentation frames, 9 epochs, a 120-minute mark; session 26): small 603bf9c29394. Before the
 #: segmentation's centre votes (seg.centre_offsets, seg.merge_centre, loss.w_offset; session 26): mini
-#: 3218c292478a, small 2bc21f31ae47, paper 93f995657d8a.
-HASHES = {"mini": "dec775de284a", "small": "be9e8ce5cc7b", "paper": "7ce26b7a3e0a"}
+#: 3218c292478a, small 2bc21f31ae47, paper 93f995657d8a. Before model.twin_check (session 27): mini dec775de284a,
+#: small be9e8ce5cc7b, paper 7ce26b7a3e0a.
+HASHES = {"mini": "d72b878b1e54", "small": "b0190526f309", "paper": "8616ba5a497a"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
@@ -62,8 +63,9 @@ HASHES = {"mini": "dec775de284a", "small": "be9e8ce5cc7b", "paper": "7ce26b7a3e0
 #: paper 3efb088df36e; before sphere.readout_mean_deg: mini db6321b3df1d, small 695ae1d04571, paper 7d317fcac312;
 #: before train.object_phase_lr_scale: mini 015d9ae18bbe, small 61c4716d2e48, paper 379e9339b785;
 #: before sphere.act_grid_beta: mini c67c0a987f94, small 056526796f9f, paper 3e510a7d4949;
-#: before seg.centre_offsets: mini 4ccf956965a6, small 9562a28cfe5d, paper 93f995657d8a)
-OLD_HASHES = {"mini": "b02d2e6cc31a", "small": "0ef8e3e94366", "paper": "7ce26b7a3e0a"}
+#: before seg.centre_offsets: mini 4ccf956965a6, small 9562a28cfe5d, paper 93f995657d8a;
+#: before model.twin_check: mini b02d2e6cc31a, small 0ef8e3e94366, paper 7ce26b7a3e0a)
+OLD_HASHES = {"mini": "ac36c846a65d", "small": "defdc332fed7", "paper": "8616ba5a497a"}
 
 
 #: the CPU profiles' training recipe (issue #13): zoom-in crops of the image through an object CNN,
@@ -141,7 +143,9 @@ NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.h
               # the nonlinearity's grid size in beta (session 22; 0 = act_grid, the paper's cube)
               "sphere.act_grid_beta": 0,
               # the segmentation's centre votes and the fragments they join (session 26; off by default)
-              "seg.centre_offsets": False, "loss.w_offset": 1.0, "seg.merge_centre": 0.0}
+              "seg.centre_offsets": False, "loss.w_offset": 1.0, "seg.merge_centre": 0.0,
+              # the pipeline's pose verified against its own twins and flips (session 27; off by default)
+              "model.twin_check": False}
 #: deliberate changes of the CPU profiles since the golden (issue #13: the training recipe that
 #: learns poses in the demo's budget; docs/network.md, "What our own choices bought")
 PROFILE_CHANGES = {"mini": MINI_RECIPE, "small": SMALL_RECIPE, "paper": {}}

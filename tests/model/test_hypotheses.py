@@ -11,11 +11,13 @@ import torch
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+import sphpose_cli.model.hypotheses as hypotheses
 import sphpose_cli.model.network as network
 from sphpose_cli.config import load_config, with_inference_overrides
 from sphpose_cli.geometry.rotations import angle_between, is_rotation
 from sphpose_cli.model.hypotheses import (HALF_TURNS, depth_fitness, fit_points, flipped_candidates,
-                                          free_space_violation, nms_cells, nms_radius, verified_pose)
+                                          free_space_violation, nms_cells, nms_radius, verification_rotations,
+                                          verified_pose)
 from sphpose_cli.model.network import build_model
 from sphpose_cli.model.poses import icp_to_depth, pipeline_pose
 from sphpose_cli.geometry.torch_rotations import geodesic_angle
@@ -284,7 +286,7 @@ def test_one_hypothesis_is_the_pipeline_bit_for_bit(tiny, monkeypatch, extra):
     assert net.cfg.model.hypotheses == 1
     got = _predict(net, batch)
     monkeypatch.setattr(network, "final_pose", lambda *a, **kw: pipeline_pose(*a, model_nrm=kw.get("model_nrm")))  # without it
-    monkeypatch.setattr(network, "hypothesis_rotations", None)    # never called with K = 1
+    monkeypatch.setattr(hypotheses, "hypothesis_rotations", None)    # never called with K = 1
     want = _predict(net, batch)
     for dg, dw in zip(got[0] + got[1], want[0] + want[1]):
         assert np.array_equal(dg.R_m2c, dw.R_m2c) and np.array_equal(dg.t_m2c, dw.t_m2c)
@@ -330,9 +332,9 @@ def test_without_depth_the_mask_verifies_every_detection(tiny, monkeypatch):
         assert np.array_equal(d.R_m2c, R) and np.array_equal(d.t_m2c, t)
 
 
-def test_posenet_verifies_every_detection(tiny, monkeypatch):
-    """K = 3 in PoseNet: every detection is verified, from the pipeline's own pose (today's
-    output) and 3 top cells (row 0: the coarse rotation), and is what the verification chose."""
+def _verified_through_posenet(tiny, monkeypatch, sets):
+    """A tiny PoseNet's detections before and after the inference overrides ``sets``, with every call of
+    the verification recorded: (calls [(base pose, R_hyp, its result)], detections, detections before)."""
     import sphpose_cli.model.poses as poses
 
     torch.manual_seed(0)
@@ -349,9 +351,15 @@ def test_posenet_verifies_every_detection(tiny, monkeypatch):
         return res
 
     monkeypatch.setattr(poses, "verified_pose", spy)
-    net.cfg = with_inference_overrides(net.cfg, ["model.hypotheses=3"])
+    net.cfg = with_inference_overrides(net.cfg, sets)
     dets = _predict(net, batch)
-    flat, flat_base = dets[0] + dets[1], base[0] + base[1]
+    return seen, dets[0] + dets[1], base[0] + base[1]
+
+
+def test_posenet_verifies_every_detection(tiny, monkeypatch):
+    """K = 3 in PoseNet: every detection is verified, from the pipeline's own pose (today's
+    output) and 3 top cells (row 0: the coarse rotation), and is what the verification chose."""
+    seen, flat, flat_base = _verified_through_posenet(tiny, monkeypatch, ["model.hypotheses=3"])
     assert len(seen) == len(flat) == 4
     for (bp, R_hyp, (R, t, j)), d, d0 in zip(seen, flat, flat_base):
         assert R_hyp.shape == (3, 3, 3) and np.allclose(R_hyp[0], d0.R_coarse, atol=1e-6)
@@ -359,3 +367,34 @@ def test_posenet_verifies_every_detection(tiny, monkeypatch):
         assert np.array_equal(d.R_m2c, R) and np.array_equal(d.t_m2c, t) and is_rotation(R, 1e-6)
         if j == 0:
             assert np.array_equal(R, d0.R_m2c)
+
+
+def test_verification_rotations_by_hypotheses_and_twin_check():
+    """K > 1: the head's cells; K = 1 with ``model.twin_check`` and depth: no hypothesis, an empty
+    (0, 3, 3) per object (the pipeline's pose against its twins and flips); else no verification."""
+    class Head:
+        def top_cells(self, *a):
+            raise AssertionError("not asked for cells at K = 1")
+
+    for sets, use_depth, want in ((["model.twin_check=false"], True, None), (["model.twin_check=true"], False, None),
+                                  (["model.twin_check=true"], True, (0, 3, 3))):
+        got = verification_rotations(Head(), {}, load_config("mini", overrides=sets), 3, use_depth)
+        if want is None:
+            assert got is None
+        else:
+            assert len(got) == 3 and all(r.shape == want for r in got)
+
+
+def test_twin_check_verifies_the_pipeline_pose_alone(tiny, monkeypatch):
+    """K = 1 with ``model.twin_check``: every detection goes through the verification from the
+    pipeline's own pose with no hypothesis, and is what the verification chose (the base when it
+    kept candidate 0)."""
+    monkeypatch.setattr(hypotheses, "hypothesis_rotations", None)    # no head cells at K = 1
+    seen, flat, flat_base = _verified_through_posenet(tiny, monkeypatch, ["model.twin_check=true"])
+    assert len(seen) == len(flat) == 4
+    for (bp, R_hyp, (R, t, j)), d, d0 in zip(seen, flat, flat_base):
+        assert R_hyp.shape == (0, 3, 3)
+        assert np.array_equal(bp[0], d0.R_m2c) and np.array_equal(bp[1], d0.t_m2c)
+        assert np.array_equal(d.R_m2c, R) and np.array_equal(d.t_m2c, t)
+        if j == 0:
+            assert np.array_equal(R, d0.R_m2c) and np.array_equal(t, d0.t_m2c)

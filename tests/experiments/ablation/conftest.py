@@ -7,6 +7,7 @@ import hashlib
 import importlib.util
 import json
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -55,18 +56,24 @@ class FakeBackend:
         return self.epochs
 
 
+#: the in-process fake swaps os.environ, which the runner's job threads share: one call at a time, or a
+#: thread restoring the environment hides FAKE_CALLS from another's call (a lost record, seen under load)
+_FAKE_LOCK = threading.Lock()
+
+
 def in_process_runner(argv, log, env):
     """A CommandRunner calling the fake in-process; ``argv[0]`` is the fake's 'program'."""
     log.parent.mkdir(parents=True, exist_ok=True)
     import os
 
-    old = dict(os.environ)
-    os.environ.update({k: v for k, v in env.items() if k.startswith("FAKE_")})
-    try:
-        return fake.main([str(a) for a in argv[1:]])
-    finally:
-        os.environ.clear()
-        os.environ.update(old)
+    with _FAKE_LOCK:
+        old = dict(os.environ)
+        os.environ.update({k: v for k, v in env.items() if k.startswith("FAKE_")})
+        try:
+            return fake.main([str(a) for a in argv[1:]])
+        finally:
+            os.environ.clear()
+            os.environ.update(old)
 
 
 def in_process_probe(sphpose, words):
