@@ -26,9 +26,6 @@ import math
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
 #: how far (minutes) a timed validation's ``train_min`` may lie from its whole-minute mark: it runs after
 #: the first step that crosses the mark (a small object step is ~1.2 s on 2 cores)
 MARK_TOL_MIN = 0.25

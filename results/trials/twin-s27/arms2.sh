@@ -7,14 +7,7 @@ pkill -P $MINI; kill $MINI; sleep 1; pkill -f 'sphpose infer --run runs/mini-s2'
 rm -rf runs/mini-s2/test/base
 tail -1 runs/mini-s2.train.log
 D=datasets/synthetic-mini; R=runs/mini-s2; S=2
-declare -A ARMS=(
-  [base]=""
-  [twin_noflip]="--set model.twin_check=true --set model.hypothesis_flips=0"
-  [twin]="--set model.twin_check=true"
-  [icp]="--set model.icp=true"
-  [icp_twin]="--set model.icp=true --set model.twin_check=true"
-  [verified]="--set model.hypotheses=10 --set model.icp=true"
-)
+source "$(dirname "$0")/arms.sh"
 for a in base icp_twin icp twin verified twin_noflip; do
   out=$R/test/$a; mkdir -p $out
   /usr/bin/time -f "s$S $a test infer %e s" .venv/bin/sphpose infer --run $R --data $D --split test --out $out/predictions.csv --jobs 2 ${ARMS[$a]} > $out/infer.log 2>&1

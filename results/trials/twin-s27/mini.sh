@@ -4,13 +4,7 @@ cd /work/main
 export PYTHONPATH=$PWD
 D=datasets/synthetic-mini
 [ -d $D/test ] || { echo "render $(date +%T)"; .venv/bin/sphpose prepare synthetic --profile mini --out $D > /tmp/s27/render_mini.log 2>&1; }
-declare -A ARMS=(
-  [base]=""
-  [twin_noflip]="--set model.twin_check=true --set model.hypothesis_flips=0"
-  [twin]="--set model.twin_check=true"
-  [icp]="--set model.icp=true"
-  [icp_twin]="--set model.icp=true --set model.twin_check=true"
-)
+source "$(dirname "$0")/arms.sh"
 ORDER="base twin_noflip twin icp icp_twin"
 for S in ${SEEDS:-0 1 2}; do
   R=runs/mini-s$S
