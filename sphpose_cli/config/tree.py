@@ -63,6 +63,13 @@ class ModelConfig(Section):
     hypothesis_visible: a candidate's depth fitness counts only its camera-facing model points.
     hypothesis_flips: the n best candidates' half turns about the model axes are fitted too (0 = off);
         hypothesis_fit_points: candidates are fitted on at most this many depth points (0 = all).
+    hypothesis_axis_turns: n ≥ 2: in the depth verification (``hypotheses`` > 1 or ``twin_check``), for
+        an object round but for a part (a mug's body; found from its surface, ``model/axis_turns.py``)
+        the best candidate's turns by ``k · 2π / n`` about that axis are fitted too (ours, issue #13;
+        0 = off).
+    mask_shift: with depth, the final pose moved in the image plane by the shift, up to this fraction of
+        the mask box's side, that best fits its silhouette to the mask, then ICP-fitted again with
+        ``icp`` (``poses.mask_shifted_pose``; ours, issue #13; 0 = off).
     hypothesis_twins: also verify each candidate's geometric twins, the turns about the model's
         box axes that map its surface onto itself (a box's flips; ``model/colour.py``).
     hypothesis_colour: weight (≥ 0) of the colour term that picks among a candidate's twins: the
@@ -145,6 +152,8 @@ class ModelConfig(Section):
     hypothesis_visible: bool = False
     hypothesis_flips: int = 0
     hypothesis_fit_points: int = 0
+    hypothesis_axis_turns: int = 0
+    mask_shift: float = 0.0
     twin_check: bool = False
     crop_input: str = "features"
     zoom_size: int = 64
@@ -172,14 +181,14 @@ class ModelConfig(Section):
         check.at_least(k("crop_size"), self.crop_size, 4)
         check.at_least(k("hypotheses"), self.hypotheses, 1)
         for name in ("global_feature", "min_mask_px", "max_train_instances", "max_graph_instances", "hypothesis_flips",
-                     "hypothesis_fit_points"):
+                     "hypothesis_fit_points", "hypothesis_axis_turns"):
             check.at_least(k(name), getattr(self, name), 0)
         for name in ("chamfer_points", "loss_points"):
             check.positive(k(name), getattr(self, name), integer=True)
         for name in ("kp_clamp", "hypothesis_nms_cells", "hypothesis_inlier_m", "hypothesis_colour_tol"):
             check.positive(k(name), getattr(self, name))
         for name in ("crop_margin", "mask_depth_band", "hypothesis_free_space", "hypothesis_colour",
-                     "class_seg_weight"):
+                     "class_seg_weight", "mask_shift"):
             check.at_least(k(name), getattr(self, name), 0, integer=False)
         if isinstance(self.zoom_widths, list):
             self.zoom_widths = tuple(self.zoom_widths)

@@ -12,7 +12,8 @@ plus how much of it matches in colour too (``model.hypothesis_colour``, ``model/
 ``model.hypothesis_twins`` every candidate's geometric twins (the model's half turns that depth
 cannot tell apart) are candidates too, which only colour can then separate; with
 ``model.hypothesis_flips = n`` the n best-explained candidates' other half turns about the model's
-axes are fitted and verified too (:func:`flipped_candidates`).
+axes are fitted and verified too (:func:`flipped_candidates`), and with ``model.hypothesis_axis_turns``
+the best one's turns about a mug's body axis (``model/axis_turns.py``).
 
 Without depth (``model.use_depth=false`` or no depth image) the mask verifies them instead when
 the translation is fitted to it (``model.rgb_translation=silhouette``:
@@ -32,6 +33,7 @@ from scipy.spatial import cKDTree
 
 from sphpose_cli.geometry.camera import facing_camera, project, transform_points
 from sphpose_cli.geometry.torch_rotations import geodesic_angle
+from sphpose_cli.model.axis_turns import axis_turn_candidates
 from sphpose_cli.model.colour import chromaticity, colour_fitness
 from sphpose_cli.model.sphere.so3grid import grid_rotations
 
@@ -187,7 +189,8 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
                   view: tuple[np.ndarray, np.ndarray] | None = None,
                   colour: tuple[np.ndarray, np.ndarray] | None = None,
                   twins: np.ndarray | None = None,
-                  normals: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+                  normals: np.ndarray | None = None,
+                  axis: tuple[int, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, int]:
     """The best-explained of the pipeline's pose and the rotation hypotheses.
 
     Args:
@@ -210,8 +213,12 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
         normals: (M, 3) the model points' outward normals: with ``model.hypothesis_visible`` a
             candidate's fitness counts only the model points facing the camera under it (a pose
             too near the camera no longer explains the seen surface with its far side).
+        axis: the model's near-symmetry axis (:func:`~sphpose_cli.model.axis_turns.near_symmetry_axis`)
+            or None.
     With ``model.hypothesis_flips`` > 0, :func:`flipped_candidates` of the candidates above (ranked
-    by the score below) follow them, each fitted and each a group of its own.
+    by the score below) follow them, each fitted and each a group of its own; then, with ``axis``
+    and ``model.hypothesis_axis_turns = n`` ≥ 2, the best-scored candidate so far turned about the
+    axis (:func:`~sphpose_cli.model.axis_turns.axis_turn_candidates`), likewise.
 
     Returns:
         (R_m2c, t_m2c, index of the chosen candidate). The score is the :func:`depth_fitness`
@@ -251,6 +258,10 @@ def verified_pose(base: tuple[np.ndarray, np.ndarray], R_hyp: np.ndarray, obs: n
     score_new()
     if m.hypothesis_flips > 0:
         cands += flipped_candidates(cands, geo, obs_fit, model_pts, centre_m, fit, int(m.hypothesis_flips), twins)
+    if axis is not None and m.hypothesis_axis_turns >= 2:
+        score_new()
+        top = max(range(len(cands)), key=lambda j: (geo[j], -keys[j][1], -j))
+        cands += axis_turn_candidates(cands[top], axis, int(m.hypothesis_axis_turns), obs_fit, model_pts, fit)
     group = list(range(len(cands)))                 # twins join the group of the pose they turn
     if m.hypothesis_twins and twins is not None and len(twins):
         for g, (R0_, t0_) in enumerate(list(cands)):      # the same surface: no fit until chosen

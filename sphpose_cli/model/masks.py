@@ -162,3 +162,10 @@ def foreground(logits: torch.Tensor, objs: list[dict]) -> np.ndarray:
     for o in objs:
         fg[o["b"]] |= np.asarray(o["mask"], bool)
     return fg
+
+
+def silhouette_foreground(logits: torch.Tensor, objs: list[dict], m, use_depth: bool) -> np.ndarray | None:
+    """:func:`foreground` where a silhouette fit reads it (its possible occluders), else None: without depth
+    with ``model.rgb_translation=silhouette``, with depth with ``model.mask_shift`` (``m``: the model config)."""
+    need = m.mask_shift > 0 if use_depth else m.rgb_translation == "silhouette"
+    return foreground(logits, objs) if need else None

@@ -133,6 +133,24 @@ class DatasetMeta:
             cache[int(obj_id)] = geometric_twins(self.model_points[int(obj_id)], self.diameters_m[int(obj_id)])
         return cache[int(obj_id)]
 
+    def near_axis(self, obj_id: int) -> tuple[int, np.ndarray] | None:
+        """The model's near-symmetry axis (:func:`~sphpose_cli.model.axis_turns.near_symmetry_axis` of its
+        surface points; None for an object scored as symmetric; computed once per object)."""
+        from sphpose_cli.model.axis_turns import near_symmetry_axis
+
+        cache = self.__dict__.setdefault("_near_axis", {})
+        if int(obj_id) not in cache:
+            sym = self.symmetric[self.obj_ids.index(int(obj_id))]
+            cache[int(obj_id)] = None if sym else near_symmetry_axis(self.model_points[int(obj_id)],
+                                                                     self.diameters_m[int(obj_id)])
+        return cache[int(obj_id)]
+
+    def verification_geometry(self, obj_id: int, m) -> dict:
+        """What the depth verification needs of the model's shape, as the ``model`` config ``m`` asks:
+        ``twins`` (``hypothesis_twins``) and ``axis`` (``hypothesis_axis_turns``), each None when not asked."""
+        return dict(twins=self.twins(obj_id) if m.hypothesis_twins else None,
+                    axis=self.near_axis(obj_id) if m.hypothesis_axis_turns >= 2 else None)
+
     def normals(self, obj_id: int) -> np.ndarray | None:
         """(N, 3) the outward normals at :attr:`model_points` ``[obj_id]``, or None (none kept)."""
         return None if self.model_normals is None else self.model_normals[int(obj_id)]

@@ -52,7 +52,7 @@ from sphpose_cli.model.graph.anchor_frame import ANCHOR_CHANNELS, anchor_misfit,
 from sphpose_cli.model.heads import BaselineHead, GlobalContext, baseline_pose
 from sphpose_cli.model.hypotheses import verification_rotations
 from sphpose_cli.model.instances import CropClassifier, as_bool_mask, image_objects
-from sphpose_cli.model.masks import foreground
+from sphpose_cli.model.masks import silhouette_foreground
 from sphpose_cli.model.meta import DatasetMeta
 from sphpose_cli.model.poses import final_pose
 from sphpose_cli.model.seg_loss import seg_losses
@@ -357,7 +357,7 @@ class PoseNet(nn.Module):
         K_np = K.detach().cpu().double().numpy()
         colour = "R_hyp" in out and m.hypothesis_twins and m.hypothesis_colour > 0 and self.meta.model_colours
         rgb_np = rgb.detach().cpu().permute(0, 2, 3, 1).numpy() if colour else None
-        fg = foreground(seg_out["logits"], objs) if not use_d and m.rgb_translation == "silhouette" else None
+        fg = silhouette_foreground(seg_out["logits"], objs, m, use_d)
         for i, o in enumerate(objs):
             ci, obj = o["cls"] - 1, self.meta.obj_of(o["cls"])
             extra = dict(rgb=rgb_np[o["b"]], model_rgb=self.meta.model_colours[obj]) if colour else {}
@@ -366,7 +366,7 @@ class PoseNet(nn.Module):
             o["R"], o["t"] = final_pose(out, i, o["mask"], K_np[o["b"]], None if depth_np is None else depth_np[o["b"]],
                                         self.kp_model[ci].cpu().double().numpy(), float(self.diam[ci]),
                                         self.meta.model_points[obj], cfg, **extra, model_nrm=self.meta.normals(obj),
-                                        twins=self.meta.twins(obj) if m.hypothesis_twins else None)
+                                        **self.meta.verification_geometry(obj, m))
         tick("voting_fitting")
         n, R_c = len(objs), out["R_coarse"].detach().cpu().double().numpy()
         for i, o in enumerate(objs):

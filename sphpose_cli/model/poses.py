@@ -33,7 +33,8 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
                kp_model: np.ndarray, diam_m: float, model_pts: np.ndarray, cfg,
                rgb: np.ndarray | None = None, model_rgb: np.ndarray | None = None,
                twins: np.ndarray | None = None, model_nrm: np.ndarray | None = None,
-               fg: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+               fg: np.ndarray | None = None, axis: tuple[int, np.ndarray] | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
     """(R_m2c (3, 3), t_m2c (3,) metres) of object ``i`` of ``out``.
 
     Args:
@@ -45,7 +46,8 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
             points' albedo — the verification's colour term (``model.hypothesis_colour``).
         twins: (S, 3, 3) the model's geometric twins (``model.hypothesis_twins``).
         model_nrm: (M, 3) the model points' outward normals (ICP with ``graph.icp_visible``).
-        fg: (H, W) bool, the image's segmented foreground (``model.rgb_translation=silhouette``).
+        fg: (H, W) bool, the image's segmented foreground (``model.rgb_translation=silhouette``, ``model.mask_shift``).
+        axis: the model's near-symmetry axis (``model.hypothesis_axis_turns``), or None.
 
     ``model.refine=false``: the coarse rotation with the baseline head's translation when the
     network has one (trained with refine off); a network trained with refinement and
@@ -69,8 +71,29 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
             colour = None if rgb is None or model_rgb is None else (model_rgb, rgb[rc[:, 0], rc[:, 1], :3])
             R, t, _ = verified_pose((R, t), out["R_hyp"][i], obs, model_pts, kp_model[-1], cfg,
                                     lambda o, p, R0, t0: icp_to_depth(o, p, R0, t0, cfg.graph, model_nrm), (depth_m, K),
-                                    colour=colour, twins=twins, normals=model_nrm)
+                                    colour=colour, twins=twins, normals=model_nrm, axis=axis)
+    if depth_m is not None and cfg.model.mask_shift > 0:
+        R, t = mask_shifted_pose(mask, K, depth_m, model_pts, R, t, cfg, fg, model_nrm)
     return R, t
+
+
+def mask_shifted_pose(mask: np.ndarray, K: np.ndarray, depth_m: np.ndarray, model_pts: np.ndarray, R: np.ndarray,
+                      t: np.ndarray, cfg, fg: np.ndarray | None, model_nrm: np.ndarray | None = None
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """``model.mask_shift`` (with depth; ours, issue #13): the pose moved in the image plane, at its depth,
+    by the shift (up to ``mask_shift`` of the mask box's side) that best fits the model's silhouette to the
+    mask (:func:`~sphpose_cli.model.silhouette.silhouette_translation` with the depth held; ``fg``: the
+    segmentation's foreground, possible occluders), then ICP-fitted again with ``model.icp``. The depth
+    pins a box seen face-on only across its face: ICP slides along it freely; the mask's outline does not."""
+    t2, score = silhouette_translation(mask, K, model_pts, R, t, fg=fg, z_range=0.0, steps=2, rounds=1,
+                                       max_shift=float(cfg.model.mask_shift))
+    if not np.isfinite(score):
+        return R, t
+    if cfg.model.icp:
+        obs, _ = depth_to_points(depth_m, K, mask)
+        if len(obs) >= 10:
+            return icp_to_depth(obs, model_pts, R, t2, cfg.graph, model_nrm)
+    return R, t2
 
 
 def pipeline_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.ndarray | None,

@@ -97,3 +97,63 @@ def test_mask_verifies_rotation_hypotheses():
     t_true, s_true = silhouette_translation(mask, K, pts, R_true, start)
     R1, t1, j1 = silhouette_verified_pose(R_true, t_true, s_true, R_wrong[None], mask, K, pts)
     assert j1 == 0 and np.array_equal(R1, R_true) and np.array_equal(t1, t_true)
+
+
+def _face_on_depth(pts, R, t, shape=(240, 320)):
+    """(H, W) metres: the nearest posed point at each pixel it hits (0 elsewhere)."""
+    x = pts @ R.T + t
+    uv = np.rint(project(x, K)).astype(np.int64)
+    depth = np.full(shape, np.inf)
+    np.minimum.at(depth, (uv[:, 1], uv[:, 0]), x[:, 2])
+    return np.where(np.isfinite(depth), depth, 0.0)
+
+
+@pytest.mark.parametrize("icp_on", [False, True])
+def test_mask_shift_slides_a_face_on_box_back_where_its_outline_is(icp_on):
+    """A box seen face-on, placed 1 cm off sideways: its depth is as well explained as at the true
+    place (ICP slides along the face freely), its outline is not; ``model.mask_shift`` moves it back
+    at its depth, and ICP after it keeps it there."""
+    from sphpose_cli.config import load_config
+    from sphpose_cli.model.poses import mask_shifted_pose
+
+    pts = box_points(n=8000)
+    R, t = np.eye(3), np.array([0.0, 0.0, 0.6])
+    mask, depth = mask_of(pts, R, t), _face_on_depth(pts, R, t)
+    start = t + np.array([0.01, -0.006, 0.0])                              # ~5 px and ~3 px off, along the face
+    cfg = load_config("mini", overrides=["model.mask_shift=0.3", f"model.icp={str(icp_on).lower()}"])
+    R1, t1 = mask_shifted_pose(mask, K, depth, pts, R, start, cfg, None)
+    assert np.linalg.norm(t1 - t) < 0.0015 < 0.01
+    assert abs(t1[2] - t[2]) < 0.001 and np.allclose(R1, R, atol=0.02)
+    cfg.model.mask_shift = 0.01                                             # a shift cap below the offset: part way
+    _, t2 = mask_shifted_pose(mask, K, depth, pts, R, start, cfg, None)
+    assert np.linalg.norm(t1 - t) < np.linalg.norm(t2 - t)
+
+
+def test_posenet_shifts_every_depth_detection_only_with_the_key(tiny, monkeypatch):
+    """Through ``PoseNet.predict``: with ``model.mask_shift`` and depth every detection's final pose goes
+    through the shift, given the segmentation's foreground (which holds its mask); without the key, or
+    without depth, none does."""
+    import torch
+
+    import sphpose_cli.model.poses as poses
+    from sphpose_cli.config import with_inference_overrides
+    from sphpose_cli.model.network import build_model
+
+    torch.manual_seed(0)
+    net = build_model(tiny.config(), tiny.meta())
+    batch = tiny.batch()
+    calls = []
+    real = poses.mask_shifted_pose
+
+    def spy(mask, K, depth_m, model_pts, R, t, cfg, fg, model_nrm=None):
+        assert fg is not None and fg.shape == mask.shape and fg[mask].all()
+        calls.append(cfg.model.mask_shift)
+        return real(mask, K, depth_m, model_pts, R, t, cfg, fg, model_nrm)
+
+    monkeypatch.setattr(poses, "mask_shifted_pose", spy)
+    for sets, depth, want in ((["model.mask_shift=0.15"], True, 4), ([], True, 0), (["model.mask_shift=0.15"], False, 0)):
+        calls.clear()
+        net.cfg = with_inference_overrides(tiny.config(), sets)
+        net.cfg.model.oracle_masks = True
+        net.predict(batch["rgb"], batch["depth"] if depth else None, batch["K"], batch["instances"])
+        assert calls == [0.15] * want
