@@ -56,7 +56,7 @@ SINCE_KEYS = ("data.inplane_rot_deg", "sphere.norm", "model.crop_input", "model.
               "graph.icp_visible", "graph.icp_start_corr_m", "model.t_align", "model.hypothesis_flips",
               "model.hypothesis_free_space", "model.rgb_translation",
               "model.hypothesis_fit_points", "sphere.readout_mean_deg", "seg.merge_centre", "model.twin_check",
-              "model.hypothesis_axis_turns", "model.mask_shift")
+              "model.hypothesis_axis_turns", "model.mask_shift", "model.class_challenge")
 _ALWAYS_WRITTEN = (("model", "crop_size"), ("seg", "widths"), ("train", "epochs"), ("graph", "grid_size"))
 
 #: keys ``sphpose infer --set`` may change on a trained run: read after the weights (masks,
@@ -68,7 +68,7 @@ INFERENCE_KEYS = frozenset({
     "model.hypotheses", "model.hypothesis_nms_cells", "model.hypothesis_inlier_m", "model.hypothesis_free_space",
     "model.hypothesis_colour", "model.hypothesis_colour_tol", "model.hypothesis_twins", "model.hypothesis_visible",
     "model.hypothesis_flips", "model.hypothesis_fit_points", "model.class_seg_weight", "model.twin_check",
-    "model.hypothesis_axis_turns", "model.mask_shift",
+    "model.hypothesis_axis_turns", "model.mask_shift", "model.class_challenge",
     "graph.icp_max_corr_m", "graph.icp_max_iter", "graph.icp_start_corr_m", "graph.icp_visible",
     "graph.vote_bandwidth_m",
     "graph.vote_cap", "graph.vote_seeds", "graph.vote_max_iter", "graph.fit_inlier_m",

@@ -70,6 +70,9 @@ class ModelConfig(Section):
     mask_shift: with depth, the final pose moved in the image plane by the shift, up to this fraction of
         the mask box's side, that best fits its silhouette to the mask, then ICP-fitted again with
         ``icp`` (``poses.mask_shifted_pose``; ours, issue #13; 0 = off).
+    class_challenge: with ``crop_classify``, a class held by a candidate the class head is unsure of (< 0.9)
+        goes to an unassigned one it is sure of, of at least half the holder's pixels
+        (``instances.challenge_classes``; ours, issue #13; off = the assignment as it is).
     hypothesis_twins: also verify each candidate's geometric twins, the turns about the model's
         box axes that map its surface onto itself (a box's flips; ``model/colour.py``).
     hypothesis_colour: weight (≥ 0) of the colour term that picks among a candidate's twins: the
@@ -154,6 +157,7 @@ class ModelConfig(Section):
     hypothesis_fit_points: int = 0
     hypothesis_axis_turns: int = 0
     mask_shift: float = 0.0
+    class_challenge: bool = False
     twin_check: bool = False
     crop_input: str = "features"
     zoom_size: int = 64
@@ -176,7 +180,7 @@ class ModelConfig(Section):
             check.one_of(k(name), getattr(self, name), allowed)
         for name in ("use_sphere", "use_depth", "refine", "icp", "oracle_masks", "coarse_feature",
                      "kp_relative", "t_from_centre", "kp_anchor", "base_spatial", "centre_field", "crop_classify",
-                     "hypothesis_twins", "hypothesis_visible", "twin_check"):
+                     "hypothesis_twins", "hypothesis_visible", "twin_check", "class_challenge"):
             check.flag(k(name), getattr(self, name))
         check.at_least(k("crop_size"), self.crop_size, 4)
         check.at_least(k("hypotheses"), self.hypotheses, 1)

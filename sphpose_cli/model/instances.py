@@ -15,7 +15,9 @@ object CNN gets a class head (:class:`CropClassifier`, trained on the GT crops w
 3. one instance per class (the datasets' single-instance convention): the Hungarian assignment
    of candidates to classes (or to none) by ``log p_crop + model.class_seg_weight · log p_seg``
    (``p_seg``: the candidate's mean segmentation probability of each class), relative to the
-   candidate's best class and weighted by its pixels (:func:`assign_classes`).
+   candidate's best class and weighted by its pixels (:func:`assign_classes`);
+4. with ``model.class_challenge``, a class whose holder the head is unsure of goes to an unassigned
+   candidate it is sure of (:func:`challenge_classes`).
 """
 
 from __future__ import annotations
@@ -87,6 +89,40 @@ def assign_classes(p_crop: np.ndarray, p_seg: np.ndarray, seg_weight: float,
     return sorted((int(k), int(j) + 1, float(post[k, j])) for k, j in zip(rows, cols) if j < J)
 
 
+#: a candidate the class head is this sure of takes its class from a holder less sure of it (``model.class_challenge``)
+SURE = 0.9
+#: ... if it has at least this fraction of the holder's pixels (a small fragment never does)
+CHALLENGE_SIZE = 0.5
+
+
+def challenge_classes(assigned: list[tuple[int, int, float]], p_crop: np.ndarray,
+                      sizes: np.ndarray) -> list[tuple[int, int, float]]:
+    """``model.class_challenge`` (ours, issue #13): each class held by a candidate the class head is less than
+    :data:`SURE` of goes to the unassigned candidate it is surest of, if that one is at least :data:`SURE` of it
+    and has :data:`CHALLENGE_SIZE` of the holder's pixels or more; the holder is then left out. (The segmentation
+    can call a red mug's body "foam brick" and the class head, shown it without the handle, half agree: the
+    larger piece took the class from the real brick, of which the head was sure.)
+
+    Args:
+        assigned: :func:`assign_classes`'s ``(candidate, cls (1-based), posterior)``; p_crop: (n, J);
+            sizes: (n,) pixels.
+    Returns:
+        the assignment, by candidate index; a challenger's posterior is its class-head probability.
+    """
+    taken = {k for k, _, _ in assigned}
+    out = []
+    for k, c, post in assigned:
+        free = [j for j in range(len(p_crop)) if j not in taken and p_crop[j, c - 1] >= SURE
+                and sizes[j] >= CHALLENGE_SIZE * sizes[k]]
+        if p_crop[k, c - 1] < SURE and free:
+            j = max(free, key=lambda j: p_crop[j, c - 1])
+            taken.add(j)
+            out.append((j, c, float(p_crop[j, c - 1])))
+        else:
+            out.append((k, c, post))
+    return sorted(out)
+
+
 def image_objects(net, seg_out: dict, rgb: torch.Tensor, depth: torch.Tensor | None, K: torch.Tensor,
                   gt_instances: list | None = None) -> list[list[tuple[int, np.ndarray, float]]]:
     """The objects of a batch for :meth:`PoseNet.predict`: per image ``(cls, mask (H, W) bool,
@@ -120,7 +156,9 @@ def image_objects(net, seg_out: dict, rgb: torch.Tensor, depth: torch.Tensor | N
     for b, lst in enumerate(per_img):
         p_seg = np.stack([p for _, _, p in lst]) if lst else np.zeros((0, meta.num_classes - 1))
         sizes = np.array([int(mk.sum()) for _, mk, _ in lst])
-        for k, c, post in assign_classes(p_crop[start:start + len(lst)], p_seg, m.class_seg_weight, sizes):
+        pc = p_crop[start:start + len(lst)]
+        assigned = assign_classes(pc, p_seg, m.class_seg_weight, sizes)
+        for k, c, post in challenge_classes(assigned, pc, sizes) if m.class_challenge else assigned:
             mk = depth_consistent_mask(lst[k][1], depth_np[b], band[c], m.min_mask_px) if trim else lst[k][1]
             if mk.any():
                 out[b].append((c, mk, post))

@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from sphpose_cli.engine.object_phase import object_phase_losses, run_object_phase
-from sphpose_cli.model.instances import (MIN_LIKELIHOOD_RATIO, CropClassifier, assign_classes,
+from sphpose_cli.model.instances import (MIN_LIKELIHOOD_RATIO, CropClassifier, assign_classes, challenge_classes,
                                          image_objects)
 from sphpose_cli.model.masks import components_from_logits, merge_by_centre, predicted_masks, voted_centre
 from sphpose_cli.model.network import build_model
@@ -75,7 +75,7 @@ def test_assignment_hand_computed():
 
 def _fake_net(p_crop=None, **model):
     m = SimpleNamespace(**{**dict(oracle_masks=False, use_depth=True, mask_depth_band=0.0, min_mask_px=2,
-                                  class_seg_weight=1.0), **model})
+                                  class_seg_weight=1.0, class_challenge=False), **model})
     meta = SimpleNamespace(num_classes=3, diameters_m={1: 0.1, 2: 0.1}, obj_of=lambda c: c)
     calls = []
 
@@ -111,6 +111,40 @@ def test_image_objects_relabels_by_the_class_head():
     gt = [[{"cls": 2, "mask": torch.from_numpy(label == 1)}]]
     oracle = image_objects(_fake_net(p_crop=[[1.0, 0.0]], oracle_masks=True), seg_out, rgb, None, K, gt)
     assert [(c, int(m.sum()), s) for c, m, s in oracle[0]] == [(2, 6, 1.0)]
+
+
+def test_a_sure_candidate_takes_its_class_from_an_unsure_larger_holder():
+    """``challenge_classes`` by hand: the holder of class 1 (700 px) is 0.65 sure of it, an unassigned
+    candidate (470 px) 0.99: it takes the class; not when it is under half the holder's size, not below 0.9
+    sure, and never from a sure holder."""
+    p = np.array([[0.65, 0.35], [0.99, 0.01], [0.05, 0.95]])
+    assigned = [(0, 1, 0.8), (2, 2, 0.99)]
+    assert challenge_classes(assigned, p, np.array([700, 470, 300])) == [(1, 1, 0.99), (2, 2, 0.99)]
+    assert challenge_classes(assigned, p, np.array([700, 340, 300])) == assigned          # 340 < 350
+    p_unsure = p.copy()
+    p_unsure[1] = (0.85, 0.15)
+    assert challenge_classes(assigned, p_unsure, np.array([700, 470, 300])) == assigned
+    p_sure = p.copy()
+    p_sure[0] = (0.92, 0.08)
+    assert challenge_classes(assigned, p_sure, np.array([700, 470, 300])) == assigned
+
+
+def test_image_objects_gives_the_class_to_the_candidate_the_head_is_sure_of():
+    """Two components the segmentation calls class 1 and a third, class 2, the head is sure of: by pixels the
+    larger class-1 component (9 px) takes class 1, though the head reads it 0.6 and the smaller (6 px) 0.99;
+    with ``model.class_challenge`` the smaller does."""
+    label = np.zeros((6, 8), np.int64)
+    label[0:3, 0:3] = 1
+    label[4:6, 5:8] = 1
+    label[0:2, 6:8] = 2
+    seg_out = {"logits": _logits(label, 3)}
+    rgb, K = torch.zeros(1, 3, 6, 8), torch.eye(3)[None]
+    heads = [[0.6, 0.4], [0.99, 0.01], [0.01, 0.99]]            # largest first: 9, 6, 4 px
+    plain = image_objects(_fake_net(p_crop=heads), seg_out, rgb, None, K)
+    assert [(c, int(m.sum())) for c, m, _ in plain[0]] == [(1, 9), (2, 4)]
+    sure = image_objects(_fake_net(p_crop=heads, class_challenge=True), seg_out, rgb, None, K)
+    assert [(c, int(m.sum())) for c, m, _ in sure[0]] == [(1, 6), (2, 4)] and sure[0][0][2] == 0.99
+    assert np.array_equal(sure[0][0][1], (label == 1) & (np.arange(6)[:, None] >= 4))          # the lower one
 
 
 def test_classifier_reads_the_masked_mean_and_the_max():

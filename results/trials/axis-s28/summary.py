@@ -11,7 +11,7 @@ from pathlib import Path
 _spec = importlib.util.spec_from_file_location("twin_summary", Path(__file__).resolve().parents[1] / "twin-s27" / "summary.py")
 twin_summary = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(twin_summary)
-twin_summary.ARMS = ("base", "twin", "twin_ax8", "icp", "icp_ms15", "icp_twin", "icp_twin_ax8", "icp_twin_ax8_ms15",
+twin_summary.ARMS = ("base", "base_cc", "twin", "twin_ax8", "icp", "icp_ms15", "icp_twin", "icp_twin_ax8", "icp_twin_ax8_ms15",
                      "verified", "verified_ax8", "verified_ms15")
 
 if __name__ == "__main__":
