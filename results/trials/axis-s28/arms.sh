@@ -14,6 +14,7 @@ ARMS[icp_ms15]="${ARMS[icp]} $MS"
 ARMS[icp_twin_ax8_ms15]="${ARMS[icp_twin]} $AX $MS"
 ARMS[verified_ms15]="${ARMS[verified]} $MS"
 ARMS[base_cc]="--set model.class_challenge=true"
+ARMS[verified_all]="${ARMS[verified]} $AX $MS --set model.class_challenge=true"
 for arm in "$@"; do
   P=$RUN/test/$arm; mkdir -p $P
   t0=$(date +%s.%N)

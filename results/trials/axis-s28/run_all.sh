@@ -11,4 +11,5 @@ for S in 1 2; do $T/arms.sh runs/mini-s$S icp_ms15 icp_twin_ax8_ms15 >> $T/arms_
 $T/arms.sh runs/mini-s1 verified_ms15 >> $T/arms_ms_s1.log 2>&1
 # the class challenge (run by hand for each seed, the same commands): the paper's pipeline with the key
 for S in 0 1 2; do $T/arms.sh runs/mini-s$S base_cc >> $T/arms_cc.log 2>&1; done
+for S in 0 1; do $T/arms.sh runs/mini-s$S verified_all >> $T/arms_all.log 2>&1; done
 PYTHONPATH=$PWD .venv/bin/python $T/summary.py runs/mini-s{0,1,2} $T/*.log results/trials/twin-s27/*.log > $T/summary.csv

@@ -12,7 +12,7 @@ _spec = importlib.util.spec_from_file_location("twin_summary", Path(__file__).re
 twin_summary = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(twin_summary)
 twin_summary.ARMS = ("base", "base_cc", "twin", "twin_ax8", "icp", "icp_ms15", "icp_twin", "icp_twin_ax8", "icp_twin_ax8_ms15",
-                     "verified", "verified_ax8", "verified_ms15")
+                     "verified", "verified_ax8", "verified_ms15", "verified_all")
 
 if __name__ == "__main__":
     twin_summary.main(sys.argv[1:])
