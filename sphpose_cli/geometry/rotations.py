@@ -84,6 +84,15 @@ def random_rotations(n: int, rng: np.random.Generator) -> np.ndarray:
     return Rotation.random(n, random_state=rng).as_matrix()
 
 
+def rotation_about(axis: str, angle: float) -> np.ndarray:
+    """(3, 3) rotation by ``angle`` radians about the x, y or z axis."""
+    c, s = np.cos(angle), np.sin(angle)
+    a, b = {"x": (1, 2), "y": (2, 0), "z": (0, 1)}[axis]  # cyclic pairs: right-handed
+    R = np.eye(3)
+    R[a, a], R[a, b], R[b, a], R[b, b] = c, -s, s, c
+    return R
+
+
 def axis_aligned_rotations() -> list[np.ndarray]:
     """The 24 rotations that permute the coordinate axes (signed permutations, det +1), identity
     first."""

@@ -19,6 +19,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from sphpose_cli.geometry.rotations import rotation_about
+
 #: the share of the surface that must map onto itself under every turn (a handle may not)
 SURFACE_QUANTILE = 0.8
 #: ... within this many times the surface sampling's own spacing (at the same quantile)
@@ -32,11 +34,7 @@ _SEARCH_POINTS = 600
 
 def axis_rotation(axis: int, angle: float) -> np.ndarray:
     """(3, 3) the rotation by ``angle`` radians about the model's x (0), y (1) or z (2) axis."""
-    c, s = np.cos(angle), np.sin(angle)
-    i, j = (axis + 1) % 3, (axis + 2) % 3        # cyclic: right-handed about every axis
-    R = np.eye(3)
-    R[i, i], R[i, j], R[j, i], R[j, j] = c, -s, s, c
-    return R
+    return rotation_about("xyz"[axis], angle)
 
 
 def _turn_spread(tree: cKDTree, pts: np.ndarray, axis: int, point: np.ndarray, angles) -> float:

@@ -140,9 +140,8 @@ class DatasetMeta:
 
         cache = self.__dict__.setdefault("_near_axis", {})
         if int(obj_id) not in cache:
-            sym = self.symmetric[self.obj_ids.index(int(obj_id))]
-            cache[int(obj_id)] = None if sym else near_symmetry_axis(self.model_points[int(obj_id)],
-                                                                     self.diameters_m[int(obj_id)])
+            cache[int(obj_id)] = None if self.is_symmetric(obj_id) else near_symmetry_axis(
+                self.model_points[int(obj_id)], self.diameters_m[int(obj_id)])
         return cache[int(obj_id)]
 
     def verification_geometry(self, obj_id: int, m) -> dict:

@@ -65,34 +65,34 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
         t, score = silhouette_translation(mask, K, model_pts, R, t, fg=fg)
         if "R_hyp" in out:               # without depth the mask verifies the hypotheses
             R, t, _ = silhouette_verified_pose(R, t, score, out["R_hyp"][i], mask, K, model_pts, fg)
-    if "R_hyp" in out and depth_m is not None:
-        obs, rc = depth_to_points(depth_m, K, mask)
-        if len(obs) >= 10:
-            colour = None if rgb is None or model_rgb is None else (model_rgb, rgb[rc[:, 0], rc[:, 1], :3])
-            R, t, _ = verified_pose((R, t), out["R_hyp"][i], obs, model_pts, kp_model[-1], cfg,
-                                    lambda o, p, R0, t0: icp_to_depth(o, p, R0, t0, cfg.graph, model_nrm), (depth_m, K),
-                                    colour=colour, twins=twins, normals=model_nrm, axis=axis)
-    if depth_m is not None and cfg.model.mask_shift > 0:
-        R, t = mask_shifted_pose(mask, K, depth_m, model_pts, R, t, cfg, fg, model_nrm)
+    if depth_m is None or ("R_hyp" not in out and cfg.model.mask_shift <= 0):
+        return R, t
+    obs, rc = depth_to_points(depth_m, K, mask)   # the masked depth, once: verification and mask shift
+    if "R_hyp" in out and len(obs) >= 10:
+        colour = None if rgb is None or model_rgb is None else (model_rgb, rgb[rc[:, 0], rc[:, 1], :3])
+        R, t, _ = verified_pose((R, t), out["R_hyp"][i], obs, model_pts, kp_model[-1], cfg,
+                                lambda o, p, R0, t0: icp_to_depth(o, p, R0, t0, cfg.graph, model_nrm), (depth_m, K),
+                                colour=colour, twins=twins, normals=model_nrm, axis=axis)
+    if cfg.model.mask_shift > 0:
+        R, t = mask_shifted_pose(mask, K, obs, model_pts, R, t, cfg, fg, model_nrm)
     return R, t
 
 
-def mask_shifted_pose(mask: np.ndarray, K: np.ndarray, depth_m: np.ndarray, model_pts: np.ndarray, R: np.ndarray,
+def mask_shifted_pose(mask: np.ndarray, K: np.ndarray, obs: np.ndarray, model_pts: np.ndarray, R: np.ndarray,
                       t: np.ndarray, cfg, fg: np.ndarray | None, model_nrm: np.ndarray | None = None
                       ) -> tuple[np.ndarray, np.ndarray]:
     """``model.mask_shift`` (with depth; ours, issue #13): the pose moved in the image plane, at its depth,
     by the shift (up to ``mask_shift`` of the mask box's side) that best fits the model's silhouette to the
     mask (:func:`~sphpose_cli.model.silhouette.silhouette_translation` with the depth held; ``fg``: the
     segmentation's foreground, possible occluders), then ICP-fitted again with ``model.icp``. The depth
-    pins a box seen face-on only across its face: ICP slides along it freely; the mask's outline does not."""
+    pins a box seen face-on only across its face: ICP slides along it freely; the mask's outline does not.
+    ``obs``: (N, 3) the masked depth points, metres, camera frame (the ICP's; fewer than 10: no ICP)."""
     t2, score = silhouette_translation(mask, K, model_pts, R, t, fg=fg, z_range=0.0, steps=2, rounds=1,
                                        max_shift=float(cfg.model.mask_shift))
     if not np.isfinite(score):
         return R, t
-    if cfg.model.icp:
-        obs, _ = depth_to_points(depth_m, K, mask)
-        if len(obs) >= 10:
-            return icp_to_depth(obs, model_pts, R, t2, cfg.graph, model_nrm)
+    if cfg.model.icp and len(obs) >= 10:
+        return icp_to_depth(obs, model_pts, R, t2, cfg.graph, model_nrm)
     return R, t2
 
 

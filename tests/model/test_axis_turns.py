@@ -31,13 +31,6 @@ def _cup_with_handle(rng, n=2000) -> np.ndarray:
     return pts
 
 
-def _box(rng, n=2000) -> np.ndarray:
-    axis = rng.integers(0, 3, n)
-    p = rng.uniform(-1, 1, (n, 3))
-    p[np.arange(n), axis] = rng.choice([-1.0, 1.0], n)
-    return p * (0.04, 0.03, 0.02)
-
-
 def test_axis_rotation_turns_about_the_named_axis():
     for k in range(3):
         R = axis_rotation(k, 0.7)
@@ -47,7 +40,7 @@ def test_axis_rotation_turns_about_the_named_axis():
         assert np.allclose(R, Rotation.from_rotvec(0.7 * e).as_matrix())
 
 
-def test_a_cup_with_a_handle_has_its_body_axis_and_a_box_none():
+def test_a_cup_with_a_handle_has_its_body_axis_and_a_box_none(tiny):
     rng = np.random.default_rng(0)
     cup = _cup_with_handle(rng)
     found = near_symmetry_axis(cup, 0.12)
@@ -55,7 +48,7 @@ def test_a_cup_with_a_handle_has_its_body_axis_and_a_box_none():
     axis, point = found
     assert axis == 2
     assert np.linalg.norm(point[:2] - AXIS_XY) < 0.004          # the body's axis, not the box centre (0, 0)
-    assert near_symmetry_axis(_box(rng), 0.1) is None
+    assert near_symmetry_axis(tiny.box_points((0.04, 0.03, 0.02), 2000, rng)[0], 0.1) is None
     # the same cup tipped over: its axis is the model's x now
     tipped = cup @ axis_rotation(1, np.pi / 2).T
     assert near_symmetry_axis(tipped, 0.12)[0] == 0

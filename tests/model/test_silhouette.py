@@ -114,25 +114,27 @@ def test_mask_shift_slides_a_face_on_box_back_where_its_outline_is(icp_on):
     place (ICP slides along the face freely), its outline is not; ``model.mask_shift`` moves it back
     at its depth, and ICP after it keeps it there."""
     from sphpose_cli.config import load_config
+    from sphpose_cli.geometry.camera import depth_to_points
     from sphpose_cli.model.poses import mask_shifted_pose
 
     pts = box_points(n=8000)
     R, t = np.eye(3), np.array([0.0, 0.0, 0.6])
-    mask, depth = mask_of(pts, R, t), _face_on_depth(pts, R, t)
+    mask = mask_of(pts, R, t)
+    obs, _ = depth_to_points(_face_on_depth(pts, R, t), K, mask)
     start = t + np.array([0.01, -0.006, 0.0])                              # ~5 px and ~3 px off, along the face
     cfg = load_config("mini", overrides=["model.mask_shift=0.3", f"model.icp={str(icp_on).lower()}"])
-    R1, t1 = mask_shifted_pose(mask, K, depth, pts, R, start, cfg, None)
+    R1, t1 = mask_shifted_pose(mask, K, obs, pts, R, start, cfg, None)
     assert np.linalg.norm(t1 - t) < 0.0015 < 0.01
     assert abs(t1[2] - t[2]) < 0.001 and np.allclose(R1, R, atol=0.02)
     cfg.model.mask_shift = 0.01                                             # a shift cap below the offset: part way
-    _, t2 = mask_shifted_pose(mask, K, depth, pts, R, start, cfg, None)
+    _, t2 = mask_shifted_pose(mask, K, obs, pts, R, start, cfg, None)
     assert np.linalg.norm(t1 - t) < np.linalg.norm(t2 - t)
 
 
 def test_posenet_shifts_every_depth_detection_only_with_the_key(tiny, monkeypatch):
     """Through ``PoseNet.predict``: with ``model.mask_shift`` and depth every detection's final pose goes
-    through the shift, given the segmentation's foreground (which holds its mask); without the key, or
-    without depth, none does."""
+    through the shift, given the segmentation's foreground (which holds its mask) and its masked depth
+    points; without the key, or without depth, none does."""
     import torch
 
     import sphpose_cli.model.poses as poses
@@ -145,10 +147,11 @@ def test_posenet_shifts_every_depth_detection_only_with_the_key(tiny, monkeypatc
     calls = []
     real = poses.mask_shifted_pose
 
-    def spy(mask, K, depth_m, model_pts, R, t, cfg, fg, model_nrm=None):
+    def spy(mask, K, obs, model_pts, R, t, cfg, fg, model_nrm=None):
         assert fg is not None and fg.shape == mask.shape and fg[mask].all()
+        assert obs.shape == (int(mask.sum()), 3)          # the masked depth, every pixel valid here
         calls.append(cfg.model.mask_shift)
-        return real(mask, K, depth_m, model_pts, R, t, cfg, fg, model_nrm)
+        return real(mask, K, obs, model_pts, R, t, cfg, fg, model_nrm)
 
     monkeypatch.setattr(poses, "mask_shifted_pose", spy)
     for sets, depth, want in ((["model.mask_shift=0.15"], True, 4), ([], True, 0), (["model.mask_shift=0.15"], False, 0)):

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from sphpose_cli.data.synthetic.objects import CATALOGUE, build_objects
-from sphpose_cli.data.synthetic.primitives import (find_symmetries, maps_onto_itself,
-                                                   rotation_about)
+from sphpose_cli.data.synthetic.primitives import find_symmetries, maps_onto_itself
+from sphpose_cli.geometry.rotations import rotation_about
 from sphpose_cli.data.synthetic.profiles import PROFILES
 from sphpose_cli.geometry.rotations import axis_aligned_rotations
 

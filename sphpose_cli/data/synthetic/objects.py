@@ -24,7 +24,8 @@ from typing import Callable
 import numpy as np
 
 from sphpose_cli.data.synthetic.mesh import Mesh, concatenate
-from sphpose_cli.data.synthetic.primitives import box_mesh, revolve, rotation_about, tube_arc
+from sphpose_cli.data.synthetic.primitives import box_mesh, revolve, tube_arc
+from sphpose_cli.geometry.rotations import rotation_about
 
 N_SEG = 64  # ring resolution of revolved objects (sag at r = 8 cm: 0.1 mm)
 

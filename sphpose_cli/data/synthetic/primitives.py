@@ -116,15 +116,6 @@ def tube_arc(center, major_r: float, minor_r: float, theta0: float, theta1: floa
     return Mesh(v, np.concatenate(faces).astype(np.int64), cols)
 
 
-def rotation_about(axis: str, angle: float) -> np.ndarray:
-    """(3, 3) rotation by ``angle`` radians about the x, y or z axis."""
-    c, s = np.cos(angle), np.sin(angle)
-    a, b = {"x": (1, 2), "y": (2, 0), "z": (0, 1)}[axis]  # cyclic pairs: right-handed
-    R = np.eye(3)
-    R[a, a], R[a, b], R[b, a], R[b, b] = c, -s, s, c
-    return R
-
-
 def maps_onto_itself(mesh: Mesh, R: np.ndarray, t=(0.0, 0.0, 0.0), tol: float = 1e-7) -> bool:
     """Whether ``x -> R @ x + t`` (R (3, 3), t (3,) metres) maps the mesh onto itself.
 
