@@ -50,13 +50,13 @@ SINCE_KEYS = ("data.inplane_rot_deg", "sphere.norm", "model.crop_input", "model.
               "model.centre_field", "loss.w_field", "model.graph_frame",
               "model.crop_classify", "model.class_seg_weight", "loss.w_cls", "train.object_lr_scale",
               "train.object_phase_lr_scale", "data.crop_shift", "data.crop_scale", "sphere.act_grid_beta",
-              "seg.centre_offsets", "loss.w_offset",
+              "seg.centre_offsets", "loss.w_offset", "model.mask_refiner", "loss.w_mask",
               # inference keys, but an older run infers as it did (its predictions reproduce)
               "model.hypothesis_twins", "model.hypothesis_colour", "model.base_centre",
               "graph.icp_visible", "graph.icp_start_corr_m", "model.t_align", "model.hypothesis_flips",
               "model.hypothesis_free_space", "model.rgb_translation",
               "model.hypothesis_fit_points", "sphere.readout_mean_deg", "seg.merge_centre", "model.twin_check",
-              "model.hypothesis_axis_turns", "model.mask_shift", "model.class_challenge")
+              "model.hypothesis_axis_turns", "model.mask_shift", "model.class_challenge", "model.mask_refine_rounds")
 _ALWAYS_WRITTEN = (("model", "crop_size"), ("seg", "widths"), ("train", "epochs"), ("graph", "grid_size"))
 
 #: keys ``sphpose infer --set`` may change on a trained run: read after the weights (masks,
@@ -68,7 +68,7 @@ INFERENCE_KEYS = frozenset({
     "model.hypotheses", "model.hypothesis_nms_cells", "model.hypothesis_inlier_m", "model.hypothesis_free_space",
     "model.hypothesis_colour", "model.hypothesis_colour_tol", "model.hypothesis_twins", "model.hypothesis_visible",
     "model.hypothesis_flips", "model.hypothesis_fit_points", "model.class_seg_weight", "model.twin_check",
-    "model.hypothesis_axis_turns", "model.mask_shift", "model.class_challenge",
+    "model.hypothesis_axis_turns", "model.mask_shift", "model.class_challenge", "model.mask_refine_rounds",
     "graph.icp_max_corr_m", "graph.icp_max_iter", "graph.icp_start_corr_m", "graph.icp_visible",
     "graph.vote_bandwidth_m",
     "graph.vote_cap", "graph.vote_seeds", "graph.vote_max_iter", "graph.fit_inlier_m",

@@ -172,6 +172,7 @@ class LossConfig(Section):
     w_field: weight of the centre field's L1 offset loss (diameters; ``model.centre_field``).
     w_cls: weight of the class head's cross-entropy (nats; ``model.crop_classify``).
     w_offset: weight of the centre offsets' L1 loss (image widths; ``seg.centre_offsets``).
+    w_mask: weight of the mask refiner's binary cross-entropy (nats; ``model.mask_refiner``).
     """
 
     SECTION = "loss"
@@ -189,10 +190,11 @@ class LossConfig(Section):
     w_field: float = 1.0
     w_cls: float = 1.0
     w_offset: float = 1.0
+    w_mask: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("w_seg", "w_sph", "w_cd", "w_kp", "w_param", "sph_soft_sigma_deg", "seg_dice", "w_trans",
-                     "w_field", "w_cls", "w_offset"):
+                     "w_field", "w_cls", "w_offset", "w_mask"):
             check.at_least(self.key(name), getattr(self, name), 0, integer=False)
         check.one_of(self.key("sym_target"), self.sym_target, SYM_TARGETS)
         check.at_least(self.key("sym_steps"), self.sym_steps, 1)

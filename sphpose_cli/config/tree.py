@@ -118,6 +118,11 @@ class ModelConfig(Section):
         Off: each class's largest component, labelled by the segmentation alone (the paper's).
     class_seg_weight: with ``crop_classify``, the weight (≥ 0) of the segmentation's log
         probability beside the class head's in that assignment (0: the head alone decides).
+    mask_refiner: with ``crop_classify`` (and ``crop_input=image``), a small U-Net of its own completes
+        each candidate's mask in a zoom-in crop around it (``model/mask_refine.py``; ours, issue #13):
+        trained on cut ground-truth masks with ``loss.w_mask``. mask_refine_rounds: with a trained
+        refiner, how many times inference replaces each candidate by its completion before the
+        candidates that are one object are joined (0 = the refiner unused).
     """
 
     SECTION = "model"
@@ -169,6 +174,8 @@ class ModelConfig(Section):
     graph_frame: str = "camera"
     crop_classify: bool = False
     class_seg_weight: float = 1.0
+    mask_refiner: bool = False
+    mask_refine_rounds: int = 2
 
     def __post_init__(self) -> None:
         k = self.key
@@ -185,7 +192,7 @@ class ModelConfig(Section):
         check.at_least(k("crop_size"), self.crop_size, 4)
         check.at_least(k("hypotheses"), self.hypotheses, 1)
         for name in ("global_feature", "min_mask_px", "max_train_instances", "max_graph_instances", "hypothesis_flips",
-                     "hypothesis_fit_points", "hypothesis_axis_turns"):
+                     "hypothesis_fit_points", "hypothesis_axis_turns", "mask_refine_rounds"):
             check.at_least(k(name), getattr(self, name), 0)
         for name in ("chamfer_points", "loss_points"):
             check.positive(k(name), getattr(self, name), integer=True)

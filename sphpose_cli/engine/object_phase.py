@@ -33,6 +33,7 @@ from sphpose_cli.engine.schedule import lr_factor
 from sphpose_cli.geometry.torch_rotations import ray_rotation
 from sphpose_cli.model.centre_field import crop_points
 from sphpose_cli.model.crops import jitter_crops, object_geometry
+from sphpose_cli.model.mask_refine import refiner_loss
 from sphpose_cli.model.object_losses import object_losses, total_loss
 from sphpose_cli.model.seg_loss import seg_losses
 from sphpose_cli.utils.progress import Progress
@@ -217,16 +218,19 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
     ``train.object_phase_lr_scale``, :func:`phase_param_groups`) with a warm-up of 5 % and a cosine
     decay over the phase. With ``train.object_seg_frames`` > 0 and ``train_set`` (the
     augmented training frames), each step also trains the segmentation CNN on that many frames
-    (its loss weighted ``loss.w_seg``): the object phase then costs the segmentation little of
-    the budget it needs. ``log`` (a :class:`~sphpose_cli.engine.logging.MetricsLog`) receives a
-    ``{"event": "object_step", ...}`` record every ``train.log_every`` steps; ``hook(step)``, when
-    given, runs after every step (the trainer's timed validation; it leaves the model in
-    training mode). ``workers``: the segmentation frames' loader processes (:func:`_seg_batches`).
+    (its loss weighted ``loss.w_seg``; the mask refiner's too, ``model.mask_refiner``): the object phase
+    then costs the segmentation little of the budget it needs. ``log`` (a
+    :class:`~sphpose_cli.engine.logging.MetricsLog`) receives a ``{"event": "object_step", ...}`` record
+    every ``train.log_every`` steps; ``hook(step)``, when given, runs after every step (the trainer's
+    timed validation; it leaves the model in training mode). ``workers``: the segmentation frames' loader
+    processes (:func:`_seg_batches`).
     """
     tc = cfg.train
     steps = int(tc.object_steps)
     n_seg = int(tc.object_seg_frames) if train_set is not None else 0
-    train_seg = ("seg",) if n_seg else ()
+    # the segmentation frames also teach the mask refiner (model/mask_refine.py), when there is one
+    train_seg = (("seg", "refiner") if getattr(model, "refiner", None) is not None else ("seg",)) if n_seg else ()
+    mask_rng = np.random.default_rng([int(seed), 20262])
     params = [p for name, p in model.named_parameters()
               if name.split(".")[0] in OBJECT_BRANCHES + train_seg and p.requires_grad]  # the clip's order
     groups = phase_param_groups(model, cfg, train_seg)
@@ -250,6 +254,8 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
             dev = next(model.parameters()).device
             seg = seg_losses(model.segment(batch["rgb"].to(dev), batch["depth"].to(dev)), batch, len(batch["rgb"]),
                              cfg.loss)
+            if "refiner" in train_seg:
+                seg["loss_mask"] = refiner_loss(model, batch, mask_rng)
             out.update(seg)
             out["loss"] = out["loss"] + total_loss(seg, cfg.loss)
         opt.zero_grad(set_to_none=True)

@@ -11,6 +11,8 @@ object CNN gets a class head (:class:`CropClassifier`, trained on the GT crops w
    ``model.min_mask_px`` pixels (:func:`components_from_logits`; the paper's rule keeps only
    each class's largest); with ``seg.centre_offsets`` and ``seg.merge_centre``, the components
    that vote for one centre joined;
+   with ``model.mask_refiner``, each completed in a crop of its own and those that are one object
+   joined (``model/mask_refine.py``);
 2. each candidate's crop through the object CNN and the class head: ``p_crop`` (n, J);
 3. one instance per class (the datasets' single-instance convention): the Hungarian assignment
    of candidates to classes (or to none) by ``log p_crop + model.class_seg_weight · log p_seg``
@@ -27,7 +29,8 @@ import torch
 import torch.nn as nn
 from scipy.optimize import linear_sum_assignment
 
-from sphpose_cli.model.masks import components_from_logits, depth_consistent_mask, predicted_masks
+from sphpose_cli.model.mask_refine import completed_components
+from sphpose_cli.model.masks import as_bool_mask, components_from_logits, depth_consistent_mask, predicted_masks
 
 #: a candidate is given a class only if that class's likelihood is at least this fraction of its
 #: best class's (below it the assignment would merely fill an unclaimed class with a fragment)
@@ -147,11 +150,14 @@ def image_objects(net, seg_out: dict, rgb: torch.Tensor, depth: torch.Tensor | N
         return predicted_masks(seg_out["logits"], m.min_mask_px, depth_np if trim else None, band if trim else None,
                                off, merge)
     per_img = components_from_logits(seg_out["logits"], m.min_mask_px, off, merge)
+    d_obj = depth_np if depth is not None and m.use_depth else None
+    if net.refiner is not None and m.mask_refine_rounds:       # each candidate completed (model/mask_refine.py)
+        per_img = completed_components(net, per_img, seg_out["logits"], rgb, d_obj, K, m.mask_refine_rounds)
     cands = [dict(b=b, cls=c, mask=mk) for b, lst in enumerate(per_img) for c, mk, _ in lst]
     out: list[list[tuple[int, np.ndarray, float]]] = [[] for _ in per_img]
     if not cands:
         return out
-    p_crop = net.class_probs(cands, rgb, depth_np if depth is not None and m.use_depth else None, K)
+    p_crop = net.class_probs(cands, rgb, d_obj, K)
     start = 0
     for b, lst in enumerate(per_img):
         p_seg = np.stack([p for _, _, p in lst]) if lst else np.zeros((0, meta.num_classes - 1))
@@ -165,8 +171,3 @@ def image_objects(net, seg_out: dict, rgb: torch.Tensor, depth: torch.Tensor | N
         out[b].sort(key=lambda x: x[0])
         start += len(lst)
     return out
-
-
-def as_bool_mask(mask) -> np.ndarray:
-    """A mask (tensor or array-like, (H, W)) as a numpy bool array."""
-    return mask.detach().cpu().numpy().astype(bool) if isinstance(mask, torch.Tensor) else np.asarray(mask, bool)

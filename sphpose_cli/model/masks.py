@@ -169,3 +169,8 @@ def silhouette_foreground(logits: torch.Tensor, objs: list[dict], m, use_depth: 
     with ``model.rgb_translation=silhouette``, with depth with ``model.mask_shift`` (``m``: the model config)."""
     need = m.mask_shift > 0 if use_depth else m.rgb_translation == "silhouette"
     return foreground(logits, objs) if need else None
+
+
+def as_bool_mask(mask) -> np.ndarray:
+    """A mask (tensor or array-like, (H, W)) as a numpy bool array."""
+    return mask.detach().cpu().numpy().astype(bool) if isinstance(mask, torch.Tensor) else np.asarray(mask, bool)

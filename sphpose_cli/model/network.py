@@ -52,12 +52,14 @@ from sphpose_cli.model.graph.anchor_frame import ANCHOR_CHANNELS, anchor_misfit,
 from sphpose_cli.model.heads import BaselineHead, GlobalContext, baseline_pose
 from sphpose_cli.model.hypotheses import verification_rotations
 from sphpose_cli.model.instances import CropClassifier, as_bool_mask, image_objects
+from sphpose_cli.model.mask_refine import MaskRefiner, refiner_loss
 from sphpose_cli.model.masks import silhouette_foreground
 from sphpose_cli.model.meta import DatasetMeta
 from sphpose_cli.model.poses import final_pose
 from sphpose_cli.model.seg_loss import seg_losses
 from sphpose_cli.model.segmentation import SegmentationNet
 from sphpose_cli.model.sphere import build_rotation_head
+from sphpose_cli.model.stage_output import first_objects
 from sphpose_cli.model.symmetry import SymmetryGroup, group_members
 from sphpose_cli.model.object_losses import object_losses, total_loss
 from sphpose_cli.model.zoom import ZoomCNN, zoom_inputs
@@ -102,6 +104,8 @@ class PoseNet(nn.Module):
             self.decoder = GraphDecoder(g, taps, c_sph, param_head=m.target == "parameter")
         elif self.use_graph_stage:
             self.point_head = PointHead(sum(taps) + c_sph + 3, g.hidden_dim, 3 + 3 * g.num_voted)
+        # model/mask_refine.py; built last: the other modules' initial weights as without it
+        self.refiner = MaskRefiner() if m.mask_refiner and self.classifier is not None else None
         ids = meta.obj_ids
         self.register_buffer("kp_model", torch.tensor(np.stack([meta.keypoints[i] for i in ids]), dtype=torch.float32))
         if self.kp_model.shape[1] != g.num_voted:
@@ -171,7 +175,7 @@ class PoseNet(nn.Module):
         tick("spherical")
         if not self.use_graph_stage:
             return out
-        g_out = _first(out, n, per_object_taps=self.zoom is not None)
+        g_out = first_objects(out, n, per_object_taps=self.zoom is not None)
         graphs = [build_graph_input(o["mask"], K[o["b"]].detach().cpu().double().numpy(),
                                     depth_np[o["b"]] if use_d else None, self.meta.mean_depth_m,
                                     self.cfg.graph, rng, m.sampler) for o in objs[:n]]
@@ -274,7 +278,7 @@ class PoseNet(nn.Module):
 
         Returns scalars ``loss`` (weighted sum), ``loss_seg`` (and ``loss_offset`` with
         ``seg.centre_offsets``), ``loss_sph``, ``loss_cd``, ``loss_kp`` and, when a direct-parameter head is
-        trained, ``loss_param``.
+        trained, ``loss_param`` (``loss_mask`` with ``model.mask_refiner``).
         """
         cfg, m, w = self.cfg, self.cfg.model, self.cfg.loss
         rgb = batch["rgb"]
@@ -302,6 +306,8 @@ class PoseNet(nn.Module):
             out = self._objects(seg_out, objs, batch["K"].to(rgb.device), depth_np, rng, rgb=rgb,
                                 n_graph=m.max_graph_instances or None)
             losses.update(self._object_losses(out, objs, batch["K"], rng))
+        if self.refiner is not None:
+            losses["loss_mask"] = refiner_loss(self, batch, rng)
         return {"loss": total_loss(losses, w), **losses}
 
     def _object_losses(self, out: dict, objs: list[dict], K: torch.Tensor, rng) -> dict:
@@ -375,22 +381,6 @@ class PoseNet(nn.Module):
                                              R_m2c=o["R"], t_m2c=o["t"], R_coarse=R_c[i],
                                              mask=o["mask"], timings=timing))
         return results
-
-
-def _first(out: dict, n: int, per_object_taps: bool) -> dict:
-    """The object stage's per-object entries (tensors, the rotation head's dict) cut to the first
-    ``n`` objects; the taps too when they are per-object crops (else they cover whole images)."""
-    res = {}
-    for k, v in out.items():
-        if k == "rot_out":
-            res[k] = {a: (b[:n] if torch.is_tensor(b) else b) for a, b in v.items()}
-        elif k == "taps":
-            res[k] = [t[:n] for t in v] if per_object_taps else v
-        elif torch.is_tensor(v):
-            res[k] = v[:n]
-        else:
-            res[k] = v
-    return res
 
 
 def build_model(cfg: Config, meta: DatasetMeta) -> PoseNet:

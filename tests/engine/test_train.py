@@ -273,3 +273,17 @@ def test_val_minutes_validate_inside_the_object_phase(toy_data, tmp_path, monkey
         rows = list(csv.DictReader(f))
     assert [(int(r["epoch"]), float(r["val_adds_auc"])) for r in rows] == [(0, 20.0), (1, 60.0)]
     assert float(rows[0]["train_min"]) < float(rows[1]["train_min"])
+
+
+def test_the_mask_refiner_trains_in_both_phases(toy_data, tmp_path):
+    """``model.mask_refiner``: the object phase's segmentation frames and the epochs' steps both carry
+    its loss, and the run's checkpoint holds its weights, moved from their start (BatchNorm's scales of 1)."""
+    kw = dict(epochs=1, overrides=ZOOM + ["model.crop_classify=true", "model.mask_refiner=true"])
+    run_train(_opts(toy_data, tmp_path / "r", **kw))
+    recs = read_metrics(tmp_path / "r" / "metrics.jsonl")
+    for event in ("object_step", "step"):
+        got = [r["loss_mask"] for r in recs if r["event"] == event]
+        assert got and all(0 < v < 5 for v in got), event
+    w = _weights(tmp_path / "r")
+    bn = [v for k, v in w.items() if k.startswith("refiner.cnn.") and k.endswith(".1.weight")]   # BN scales, 1 at start
+    assert bn and any(not torch.allclose(v, torch.ones_like(v)) for v in bn)

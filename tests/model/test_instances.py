@@ -84,7 +84,7 @@ def _fake_net(p_crop=None, **model):
         return np.asarray(p_crop, float)
 
     return SimpleNamespace(cfg=SimpleNamespace(model=m, seg=SimpleNamespace(merge_centre=0.0)), meta=meta,
-                           classifier=None if p_crop is None else object(),
+                           classifier=None if p_crop is None else object(), refiner=None,
                            class_probs=class_probs, calls=calls)
 
 
