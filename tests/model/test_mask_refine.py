@@ -156,8 +156,20 @@ def test_network_trains_the_refiner_and_uses_it_at_inference(tiny):
     assert 0 < float(res["loss_mask"].detach()) < 5
     res["loss"].backward()
     assert all(float(p.grad.abs().sum()) > 0 for p in net.refiner.parameters())
+    # inference runs the refiner once a round on every candidate, and not at all with 0 rounds (the
+    # untrained segmentation replaced by the batch's labels, so that there are candidates)
+    seg = net.segment
+    n_cls = tiny.meta().num_classes
+    net.segment = lambda rgb, depth: {**seg(rgb, depth), "logits": 5.0 * torch.nn.functional.one_hot(
+        batch["label"], n_cls).permute(0, 3, 1, 2).float()}
+    crops = []
+    net.refiner.register_forward_hook(lambda mod, inp, out: crops.append(inp[0].shape[0]))
     dets = net.predict(batch["rgb"], batch["depth"], batch["K"])
-    assert all(0 < d.score <= 1 for lst in dets for d in lst)
+    assert dets[0] and all(0 < d.score <= 1 for lst in dets for d in lst)
+    assert len(crops) == net.cfg.model.mask_refine_rounds == 2 and crops[0] == crops[1] == 4   # 2 images x 2
+    net.cfg.model.mask_refine_rounds = 0
+    net.predict(batch["rgb"], batch["depth"], batch["K"])
+    assert len(crops) == 2
     # off, or without the class head, there is none
     assert build_model(tiny.config(*ZOOM), tiny.meta()).refiner is None
     assert build_model(tiny.config(*ZOOM[:-1], "model.mask_refiner=true"), tiny.meta()).refiner is None
