@@ -11,8 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from sphpose_cli.config import checks as check
+from sphpose_cli.config.loss_config import LossConfig
 from sphpose_cli.config.profiles import PROFILES, profile_fields
-from sphpose_cli.config.sections import (SAMPLERS, T_ALIGN, DataConfig, GraphConfig, LossConfig, SegConfig, Section,
+from sphpose_cli.config.sections import (SAMPLERS, T_ALIGN, DataConfig, GraphConfig, SegConfig, Section,
                                          SphereConfig)
 
 

@@ -252,10 +252,10 @@ def run_object_phase(model, cache: CropCache, cfg, seed: int, progress: Progress
         if frames is not None:
             batch = next(frames)
             dev = next(model.parameters()).device
-            seg = seg_losses(model.segment(batch["rgb"].to(dev), batch["depth"].to(dev)), batch, len(batch["rgb"]),
-                             cfg.loss)
+            seg_out = model.segment(batch["rgb"].to(dev), batch["depth"].to(dev))
+            seg = seg_losses(seg_out, batch, len(batch["rgb"]), cfg.loss)
             if "refiner" in train_seg:
-                seg["loss_mask"] = refiner_loss(model, batch, mask_rng)
+                seg["loss_mask"] = refiner_loss(model, batch, mask_rng, seg_logits=seg_out["logits"])
             out.update(seg)
             out["loss"] = out["loss"] + total_loss(seg, cfg.loss)
         opt.zero_grad(set_to_none=True)

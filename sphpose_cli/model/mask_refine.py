@@ -12,7 +12,11 @@ the candidate is a part of.
 Training (:func:`refiner_loss`): the ground-truth objects of each frame, each input mask cut by a
 random straight line to a part of it with probability :data:`CUT_P` (:func:`cut_mask`), the crop
 taken on the cut mask's box (then moved as ``data.crop_*`` moves the other crops); the target is the
-whole visible mask in the crop; a per-pixel binary cross-entropy (``loss.w_mask``).
+whole visible mask in the crop; a per-pixel binary cross-entropy (``loss.w_mask``). With
+``loss.mask_from_seg`` = p > 0 (session 30), an object's input is instead, with probability p, one of the
+segmentation's own candidates on it (:func:`seg_candidates`: a component of the training frame's argmax
+with at least :data:`MATCH_FRAC` of its pixels on that object), as Mask R-CNN's mask head learns on the
+proposals: the fragments, and the spill onto a touching neighbour, that inference meets.
 
 Inference (``model.mask_refine_rounds`` = n ≥ 1, :func:`completed_components`): every candidate's
 mask replaced by its completion n times (each round crops on the last one's box, so a fragment's
@@ -31,7 +35,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from sphpose_cli.model.crops import crop_maps, jitter_boxes, object_geometry
-from sphpose_cli.model.masks import as_bool_mask
+from sphpose_cli.model.masks import as_bool_mask, components_from_logits
 from sphpose_cli.model.zoom import ZoomCNN, zoom_inputs
 
 #: the refiner's crop: the candidate's box side × (1 + 2 · this) (a fragment's box is its object's part)
@@ -45,6 +49,8 @@ CUT_KEEP = (0.3, 0.8)
 JOIN_IOU = 0.5
 #: masks with fewer pixels are neither cut in training nor replaced at inference
 MIN_PX = 8
+#: training (``loss.mask_from_seg``): a segmentation candidate belongs to the object holding this much of it
+MATCH_FRAC = 0.5
 
 
 class MaskRefiner(nn.Module):
@@ -101,17 +107,42 @@ def refiner_crops(net, objs: list[dict], rgb: torch.Tensor, depth_np, K: torch.T
     return x, boxes
 
 
-def refiner_loss(net, batch: dict, rng: np.random.Generator, max_objs: int = 64) -> torch.Tensor:
+def seg_candidates(seg_logits: torch.Tensor, objs: list[dict], frac: float = MATCH_FRAC) -> list[list[np.ndarray]]:
+    """The segmentation's candidates on each ground-truth object (``loss.mask_from_seg``).
+
+    Args:
+        seg_logits: (B', J+1, H, W) the segmentation's logits on the batch's first B' frames; objs: dicts
+            ``b`` (frame), ``mask`` (H, W) bool (the frame's visible GT masks); frac: the part of a candidate's
+            pixels its object must hold.
+    Returns:
+        per object, the masks (H, W) bool of the connected components of the frame's argmax classes
+        (``masks.components_from_logits``, at least :data:`MIN_PX` pixels) whose largest overlap with a GT
+        object is this one and holds ≥ ``frac`` of the component; [] for frames past B'.
+    """
+    out: list[list[np.ndarray]] = [[] for _ in objs]
+    for b, cands in enumerate(components_from_logits(seg_logits.detach(), MIN_PX)):
+        own = [i for i, o in enumerate(objs) if o["b"] == b]
+        for _, mk, _ in cands if own else ():
+            inter = [int(np.logical_and(mk, objs[i]["mask"]).sum()) for i in own]
+            j = int(np.argmax(inter))
+            if inter[j] >= frac * mk.sum():
+                out[own[j]].append(mk)
+    return out
+
+
+def refiner_loss(net, batch: dict, rng: np.random.Generator, max_objs: int = 64,
+                 seg_logits: torch.Tensor | None = None) -> torch.Tensor:
     """The refiner's training loss on a batch's ground-truth objects (nats, a mean over crop cells).
 
     Args:
         net: the network (its ``cfg.model.use_depth`` says whether the crops read depth); batch: the loader's
             format (``rgb`` (B, 3, H, W), ``depth`` (B, 1, H, W) metres, ``K`` (B, 3, 3), ``instances``: per image
             dicts with ``cls``, ``mask`` (H, W)); rng: the draws (cuts, boxes, which objects); max_objs: at most
-            this many objects (drawn without replacement).
+            this many objects (drawn without replacement); seg_logits: (B', J+1, H, W) the segmentation's
+            logits on the first B' frames, read with ``loss.mask_from_seg`` > 0 (else unused).
     Returns:
         scalar: the binary cross-entropy of the crops' logits against the whole visible masks
-        (:func:`cut_mask` inputs); 0 (with a graph) when the batch has no object.
+        (:func:`cut_mask` inputs, or :func:`seg_candidates`'); 0 (with a graph) when the batch has no object.
     """
     dev = next(net.refiner.parameters()).device
     rgb, K = batch["rgb"].to(dev), batch["K"].to(dev)
@@ -122,9 +153,17 @@ def refiner_loss(net, batch: dict, rng: np.random.Generator, max_objs: int = 64)
     objs = [o for o in objs if o["mask"].sum() >= MIN_PX]
     if not objs:
         return sum(p.sum() for p in net.refiner.parameters()) * 0.0
+    p_seg = float(net.cfg.loss.mask_from_seg)
+    cands = seg_candidates(seg_logits, objs) if p_seg > 0 and seg_logits is not None else None
     if len(objs) > max_objs:
-        objs = [objs[i] for i in np.sort(rng.choice(len(objs), max_objs, replace=False))]
-    cut = [dict(o, mask=cut_mask(o["mask"], rng)) for o in objs]
+        keep = np.sort(rng.choice(len(objs), max_objs, replace=False))
+        objs = [objs[i] for i in keep]
+        cands = None if cands is None else [cands[i] for i in keep]
+    if cands is None:
+        cut = [dict(o, mask=cut_mask(o["mask"], rng)) for o in objs]
+    else:   # one draw per object: a candidate of its own (when it has one) with probability p_seg, else a cut
+        cut = [dict(o, mask=c[rng.integers(len(c))] if rng.random() < p_seg and c else cut_mask(o["mask"], rng))
+               for o, c in zip(objs, cands)]
     u = torch.from_numpy(rng.random((len(objs), 3)))
     x, boxes = refiner_crops(net, cut, rgb, depth_np, K, u)
     logits = net.refiner(x)

@@ -307,7 +307,7 @@ class PoseNet(nn.Module):
                                 n_graph=m.max_graph_instances or None)
             losses.update(self._object_losses(out, objs, batch["K"], rng))
         if self.refiner is not None:
-            losses["loss_mask"] = refiner_loss(self, batch, rng)
+            losses["loss_mask"] = refiner_loss(self, batch, rng, seg_logits=seg_out["logits"])
         return {"loss": total_loss(losses, w), **losses}
 
     def _object_losses(self, out: dict, objs: list[dict], K: torch.Tensor, rng) -> dict:

@@ -275,11 +275,19 @@ def test_val_minutes_validate_inside_the_object_phase(toy_data, tmp_path, monkey
     assert float(rows[0]["train_min"]) < float(rows[1]["train_min"])
 
 
-def test_the_mask_refiner_trains_in_both_phases(toy_data, tmp_path):
+@pytest.mark.parametrize("inputs", [[], ["loss.mask_from_seg=0.5"]], ids=["cut", "from_seg"])
+def test_the_mask_refiner_trains_in_both_phases(toy_data, tmp_path, inputs, monkeypatch):
     """``model.mask_refiner``: the object phase's segmentation frames and the epochs' steps both carry
-    its loss, and the run's checkpoint holds its weights, moved from their start (BatchNorm's scales of 1)."""
-    kw = dict(epochs=1, overrides=ZOOM + ["model.crop_classify=true", "model.mask_refiner=true"])
+    its loss, and the run's checkpoint holds its weights, moved from their start (BatchNorm's scales of 1);
+    with ``loss.mask_from_seg`` both phases hand the refiner's loss the segmentation's logits."""
+    from sphpose_cli.model import mask_refine
+    calls = []
+    real = mask_refine.seg_candidates
+    monkeypatch.setattr(mask_refine, "seg_candidates", lambda lg, objs: calls.append(lg.shape) or real(lg, objs))
+    kw = dict(epochs=1, overrides=ZOOM + ["model.crop_classify=true", "model.mask_refiner=true"] + inputs)
     run_train(_opts(toy_data, tmp_path / "r", **kw))
+    # the object phase's steps (2 segmentation frames each here) and the epochs' (batches of 4)
+    assert sorted({s[0] for s in calls}) == ([2, 4] if inputs else [])
     recs = read_metrics(tmp_path / "r" / "metrics.jsonl")
     for event in ("object_step", "step"):
         got = [r["loss_mask"] for r in recs if r["event"] == event]

@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from sphpose_cli.model.mask_refine import (CUT_KEEP, MaskRefiner, completed_components, cut_mask, join_completions,
-                                           paste_masks, refiner_crops, refiner_loss)
+                                           paste_masks, refiner_crops, refiner_loss, seg_candidates)
 from sphpose_cli.model.masks import components_from_logits
 from sphpose_cli.model.network import build_model
 
@@ -98,15 +98,83 @@ def test_completed_components_make_one_object_of_its_pieces():
     assert c1 == 2 and p1[1] > 0.9
 
 
+def _stub_net(mask_from_seg: float = 0.0):
+    """A stand-in for PoseNet with a refiner, unmoved crops, two classes of diameter 0.1 m."""
+    m = SimpleNamespace(zoom_size=16, min_mask_px=2, use_depth=False)
+    return SimpleNamespace(refiner=MaskRefiner(), diam=torch.tensor([0.1, 0.1]),
+                           cfg=SimpleNamespace(model=m, data=SimpleNamespace(crop_shift=0.0, crop_scale=0.0),
+                                               loss=SimpleNamespace(mask_from_seg=mask_from_seg)))
+
+
+def _touching():
+    """Two touching objects in frame 0 of a 24 × 48 batch of two: A (rows 4-15, cols 4-19), B (rows 4-15,
+    cols 20-31). The segmentation's argmax: A's left half (class 1, 96 px), the rest of A spilling onto
+    most of B (class 2: 96 px on A, 120 on B), B's last two columns (class 1, 24 px) and a blob on the
+    background (class 1); frame 1 has the same GT objects and no candidate on them."""
+    H, W = 24, 48
+    a, b = np.zeros((H, W), bool), np.zeros((H, W), bool)
+    a[4:16, 4:20], b[4:16, 20:32] = True, True
+    label = np.zeros((2, H, W), np.int64)
+    label[0, 4:16, 4:12] = 1
+    label[0, 4:16, 12:30] = 2
+    label[0, 4:16, 30:32] = 1          # a second class-1 component: 24 px, all on B
+    label[0, 18:22, 40:46] = 1          # 24 px of background
+    logits = torch.zeros(2, 3, H, W)
+    logits.scatter_(1, torch.from_numpy(label)[:, None], 3.0)
+    objs = [dict(b=f, cls=c, mask=m) for f in (0, 1) for c, m in ((1, a), (2, b))]
+    return a, b, label, logits, objs
+
+
+def test_seg_candidates_go_to_the_object_holding_most_of_them():
+    a, b, label, logits, objs = _touching()
+    got = seg_candidates(logits, objs)
+    left, right, edge = label[0] == 1, label[0] == 2, np.zeros_like(a)
+    left[:, 28:] = False
+    edge[4:16, 30:32] = True
+    assert len(got[0]) == 1 and np.array_equal(got[0][0], left)    # 96 px, all on A
+    # the class-2 component holds 96 px of A and 120 of B (more than half of its 216): B's, spill and all
+    assert len(got[1]) == 2 and np.array_equal(got[1][0], right) and np.array_equal(got[1][1], edge)
+    assert got[2] == [] and got[3] == []                            # frame 1: its argmax is background
+    # the candidate must lie mostly on its object: at 0.6 the 216-px component (120 on B) is nobody's
+    assert [len(g) for g in seg_candidates(logits, objs, frac=0.6)] == [1, 1, 0, 0]
+    assert seg_candidates(logits[:1], objs)[2:] == [[], []]          # frames past the logits' batch
+
+
+def test_refiner_loss_reads_the_segmentations_candidates():
+    """``loss.mask_from_seg = 1``: every object with a candidate of its own is cropped on it (not on a cut
+    of its GT mask); the crops otherwise as :func:`refiner_crops` makes them."""
+    torch.manual_seed(0)
+    a, b, label, logits, objs = _touching()
+    rgb = torch.rand(2, 3, *a.shape)
+    K = torch.tensor([[40.0, 0, 24.0], [0, 40.0, 12.0], [0, 0, 1]]).expand(2, 3, 3)
+    insts = [[{"cls": 1, "mask": torch.from_numpy(a)}, {"cls": 2, "mask": torch.from_numpy(b)}]] * 2
+    batch = dict(rgb=rgb, K=K, instances=insts)
+    net = _stub_net(mask_from_seg=1.0)
+    seen = []
+    net.refiner.register_forward_hook(lambda mod, inp, out: seen.append(inp[0]))
+    loss = refiner_loss(net, batch, np.random.default_rng(0), seg_logits=logits)
+    assert torch.isfinite(loss) and 0 < float(loss.detach()) < 5
+    cands = seg_candidates(logits, objs)
+    want_a, _ = refiner_crops(net, [dict(objs[0], mask=cands[0][0])], rgb, None, K)
+    assert torch.allclose(seen[0][0], want_a[0])
+    want_b = [refiner_crops(net, [dict(objs[1], mask=c)], rgb, None, K)[0][0] for c in cands[1]]
+    assert any(torch.allclose(seen[0][1], w) for w in want_b)
+    # without logits, or at 0, the inputs are cut GT masks: the same draws as session 29's loss
+    for kw, p in ((dict(seg_logits=None), 1.0), (dict(seg_logits=logits), 0.0)):
+        net.cfg.loss.mask_from_seg = p
+        refiner_loss(net, batch, np.random.default_rng(0), **kw)
+    net.cfg.loss.mask_from_seg = 0.0
+    refiner_loss(net, batch, np.random.default_rng(0))
+    assert torch.equal(seen[1], seen[2]) and torch.equal(seen[1], seen[3]) and not torch.equal(seen[0], seen[1])
+
+
 def test_a_trained_refiner_completes_cut_masks():
     """Trained on cut masks of red rectangles over noise, the refiner gives back more of the whole
     object than its cut input (the training loss falls, the completion's IoU beats the cut's)."""
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
     H, W = 32, 40
-    m = SimpleNamespace(zoom_size=16, min_mask_px=2, use_depth=False)
-    net = SimpleNamespace(refiner=MaskRefiner(), diam=torch.tensor([0.1]),
-                          cfg=SimpleNamespace(model=m, data=SimpleNamespace(crop_shift=0.0, crop_scale=0.0)))
+    net = _stub_net()
 
     def batch(seed):
         g = np.random.default_rng(seed)

@@ -15,6 +15,10 @@ declare -A ARMS=(
   [icp_r2]="--set model.icp=true"
   [verified_r0]="--set model.hypotheses=10 --set model.icp=true --set model.mask_refine_rounds=0"
   [verified_r2]="--set model.hypotheses=10 --set model.icp=true"
+  # session 30 (seg-inputs-s30): one round with the other keys
+  [k10_r1]="--set model.hypotheses=10 --set model.mask_refine_rounds=1"
+  [icp_r1]="--set model.icp=true --set model.mask_refine_rounds=1"
+  [verified_r1]="--set model.hypotheses=10 --set model.icp=true --set model.mask_refine_rounds=1"
 )
 for arm in "$@"; do
   P=$RUN/test/$arm; mkdir -p $P
