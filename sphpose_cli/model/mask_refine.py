@@ -116,8 +116,9 @@ def seg_candidates(seg_logits: torch.Tensor, objs: list[dict], frac: float = MAT
             pixels its object must hold.
     Returns:
         per object, the masks (H, W) bool of the connected components of the frame's argmax classes
-        (``masks.components_from_logits``, at least :data:`MIN_PX` pixels) whose largest overlap with a GT
-        object is this one and holds ≥ ``frac`` of the component; [] for frames past B'.
+        (``masks.components_from_logits``, at least :data:`MIN_PX` pixels: pieces that inference's
+        ``model.min_mask_px`` drops are inputs too) whose largest overlap with a GT object is this one and holds
+        ≥ ``frac`` of the component; [] for frames past B'.
     """
     out: list[list[np.ndarray]] = [[] for _ in objs]
     for b, cands in enumerate(components_from_logits(seg_logits.detach(), MIN_PX)):
