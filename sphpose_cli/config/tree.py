@@ -121,9 +121,10 @@ class ModelConfig(Section):
         probability beside the class head's in that assignment (0: the head alone decides).
     mask_refiner: with ``crop_classify`` (and ``crop_input=image``), a small U-Net of its own completes
         each candidate's mask in a zoom-in crop around it (``model/mask_refine.py``; ours, issue #13):
-        trained on cut ground-truth masks with ``loss.w_mask``. mask_refine_rounds: with a trained
-        refiner, how many times inference replaces each candidate by its completion before the
-        candidates that are one object are joined (0 = the refiner unused).
+        trained with ``loss.w_mask`` on cut ground-truth masks (with ``loss.mask_from_seg``, also on the
+        segmentation's own candidates). mask_refine_rounds: with a trained refiner, how many times inference
+        replaces each candidate by its completion before the candidates that are one object are joined
+        (0 = the refiner unused).
     """
 
     SECTION = "model"
