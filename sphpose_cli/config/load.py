@@ -56,7 +56,8 @@ SINCE_KEYS = ("data.inplane_rot_deg", "sphere.norm", "model.crop_input", "model.
               "graph.icp_visible", "graph.icp_start_corr_m", "model.t_align", "model.hypothesis_flips",
               "model.hypothesis_free_space", "model.rgb_translation",
               "model.hypothesis_fit_points", "sphere.readout_mean_deg", "seg.merge_centre", "model.twin_check",
-              "model.hypothesis_axis_turns", "model.mask_shift", "model.class_challenge", "model.mask_refine_rounds")
+              "model.hypothesis_axis_turns", "model.mask_shift", "model.class_challenge", "model.mask_refine_rounds",
+              "model.silhouette_raster")
 _ALWAYS_WRITTEN = (("model", "crop_size"), ("seg", "widths"), ("train", "epochs"), ("graph", "grid_size"))
 
 #: keys ``sphpose infer --set`` may change on a trained run: read after the weights (masks,
@@ -65,6 +66,7 @@ _ALWAYS_WRITTEN = (("model", "crop_size"), ("seg", "widths"), ("train", "epochs"
 INFERENCE_KEYS = frozenset({
     "model.refine", "model.icp", "model.oracle_masks", "model.use_depth", "model.mask_depth_band",
     "model.min_mask_px", "model.t_from_centre", "model.t_align", "model.rgb_translation", "model.sampler",
+    "model.silhouette_raster",
     "model.hypotheses", "model.hypothesis_nms_cells", "model.hypothesis_inlier_m", "model.hypothesis_free_space",
     "model.hypothesis_colour", "model.hypothesis_colour_tol", "model.hypothesis_twins", "model.hypothesis_visible",
     "model.hypothesis_flips", "model.hypothesis_fit_points", "model.class_seg_weight", "model.twin_check",

@@ -42,6 +42,9 @@ class ModelConfig(Section):
         ``ray_surface`` (``ray``, then ``surface``); before ICP ``*surface`` = ``ray``.
     rgb_translation: without depth, ``none`` | ``silhouette``: the translation refitted so the model's
         silhouette under the pose's rotation covers the mask (``model/silhouette.py``; ours).
+    silhouette_raster: how that silhouette (and ``mask_shift``'s, and the mask's verification of
+        hypotheses) is drawn: ``points`` (the model's surface points' pixels, closed) | ``mesh`` (the
+        mesh's triangles by the pixel-centre rule, the renderers' own; ``silhouette.rasterise_mesh``).
     mask_depth_band: with depth at inference, predicted-mask pixels farther than this many object
         diameters from the mask's median depth are dropped (0 = off; never for oracle masks).
     chamfer_points: camera-facing GT points per instance for the Chamfer loss; loss_points: model
@@ -145,6 +148,7 @@ class ModelConfig(Section):
     t_from_centre: bool = True
     t_align: str = "none"
     rgb_translation: str = "none"
+    silhouette_raster: str = "points"
     mask_depth_band: float = 0.0
     chamfer_points: int = 1000
     loss_points: int = 500
@@ -185,6 +189,7 @@ class ModelConfig(Section):
                               ("sampler", SAMPLERS), ("crop_input", ("features", "image")),
                               ("graph_frame", ("camera", "coarse")), ("t_align", T_ALIGN),
                               ("rgb_translation", ("none", "silhouette")),
+                              ("silhouette_raster", ("points", "mesh")),
                               ("base_centre", ("regress", "softargmax", "softargmax_detached"))):
             check.one_of(k(name), getattr(self, name), allowed)
         for name in ("use_sphere", "use_depth", "refine", "icp", "oracle_masks", "coarse_feature",

@@ -31,6 +31,9 @@ class DatasetMeta:
     model_colours: obj_id → (N, 3) float32 RGB albedo in [0, 1] of the model points (vertex
         colours × texture, ``model/colour.py``), or absent (runs before issue #13's session 10:
         :meth:`with_colours` reads them from the dataset's models).
+    model_meshes: obj_id → ((V, 3) float32 vertices, metres, model frame; (F, 3) int32 triangles),
+        the models' meshes (the silhouette's ``model.silhouette_raster=mesh``), or absent (runs
+        before issue #13's session 31: :meth:`with_meshes` reads them from the dataset).
     keypoints: obj_id → (K+1, 3) float32 metres, model frame (rows 0..K-1 FPS, row K centre).
     diameters_m: obj_id → diameter, metres. mean_depth_m: mean GT z of the training split.
     image_size: (W, H) pixels.
@@ -53,6 +56,7 @@ class DatasetMeta:
     symmetries_discrete: dict[int, np.ndarray] | None = None
     symmetries_continuous: dict[int, list[dict]] | None = None
     model_colours: dict[int, np.ndarray] | None = None
+    model_meshes: dict[int, tuple[np.ndarray, np.ndarray]] | None = None
 
     @property
     def num_classes(self) -> int:
@@ -121,7 +125,7 @@ class DatasetMeta:
                                         for i in obj_ids},
                    symmetries_continuous={i: [_continuous(s) for s in ds.objects[i].symmetries_continuous]
                                           for i in obj_ids},
-                   model_colours=model_colours(ds, pts))
+                   model_colours=model_colours(ds, pts), model_meshes=model_meshes(ds))
 
     def twins(self, obj_id: int) -> np.ndarray:
         """(S, 3, 3) the model's geometric twins (:func:`~sphpose_cli.model.colour.geometric_twins`
@@ -160,6 +164,18 @@ class DatasetMeta:
             self.model_colours = model_colours(ds, self.model_points)
         return self
 
+    def with_meshes(self, ds) -> "DatasetMeta":
+        """This meta with :attr:`model_meshes` (read from ``ds``'s models when absent; in place)."""
+        if self.model_meshes is None:
+            self.model_meshes = model_meshes(ds)
+        return self
+
+    def mesh(self, obj_id: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """((V, 3) vertices metres, (F, 3) triangles) of the object's mesh, or None (none kept, or
+        a model without faces)."""
+        mesh = (self.model_meshes or {}).get(int(obj_id))
+        return None if mesh is None or len(mesh[1]) == 0 else mesh
+
     # ------------------------------------------------------------------ persistence
     def to_dict(self) -> dict:
         """Plain data (lists) for ``torch.save``/JSON; inverse of :meth:`from_dict`."""
@@ -172,6 +188,8 @@ class DatasetMeta:
                 "mean_depth_m": float(self.mean_depth_m), "image_size": list(self.image_size),
                 "dataset_name": self.dataset_name,
                 "model_colours": None if self.model_colours is None else arr(self.model_colours),
+                "model_meshes": None if self.model_meshes is None else {
+                    str(k): [np.asarray(v).tolist(), np.asarray(f).tolist()] for k, (v, f) in self.model_meshes.items()},
                 "symmetries_discrete": None if self.symmetries_discrete is None else arr(self.symmetries_discrete),
                 "symmetries_continuous": None if self.symmetries_continuous is None else {
                     str(k): [{"axis": np.asarray(s["axis"]).tolist(), "offset": np.asarray(s["offset"]).tolist()}
@@ -190,6 +208,9 @@ class DatasetMeta:
                    model_normals=None if d.get("model_normals") is None else arr(d["model_normals"]),
                    dataset_name=d.get("dataset_name", ""),
                    model_colours=None if d.get("model_colours") is None else arr(d["model_colours"]),
+                   model_meshes=None if d.get("model_meshes") is None else {
+                       int(k): (np.asarray(v, np.float32).reshape(-1, 3), np.asarray(f, np.int32).reshape(-1, 3))
+                       for k, (v, f) in d["model_meshes"].items()},
                    # absent in checkpoints before issue #13: no symmetries known (targets as given)
                    symmetries_discrete=None if d.get("symmetries_discrete") is None else {
                        int(k): np.asarray(v, np.float64).reshape(-1, 4, 4) for k, v in d["symmetries_discrete"].items()},
@@ -215,6 +236,20 @@ def _continuous(s: dict) -> dict:
     if not np.linalg.norm(axis) > 0:
         raise SphposeError(f"continuous symmetry with a zero axis {axis.tolist()}")
     return {"axis": axis / np.linalg.norm(axis), "offset": np.asarray(s.get("offset", np.zeros(3)), np.float64).reshape(3)}
+
+
+def model_meshes(ds) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """obj_id → ((V, 3) float32 vertices, metres, model frame; (F, 3) int32 triangles) of ``ds``'s
+    models (polygons split into fans of triangles; a point-cloud model or ragged polygons: no triangles)."""
+    out = {}
+    for i in ds.obj_ids:
+        mesh = ds.model(i)
+        poly = np.zeros((0, 3), np.int64) if mesh.faces is None else np.asarray(mesh.faces)
+        if poly.ndim != 2 or poly.shape[1] < 3 or poly.dtype == object:
+            poly = np.zeros((0, 3), np.int64)
+        faces = np.concatenate([poly[:, [0, j, j + 1]] for j in range(1, poly.shape[1] - 1)])
+        out[int(i)] = (np.asarray(mesh.vertices, np.float32).reshape(-1, 3), faces.astype(np.int32))
+    return out
 
 
 def model_colours(ds, pts: dict[int, np.ndarray]) -> dict[int, np.ndarray]:

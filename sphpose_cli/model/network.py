@@ -372,7 +372,8 @@ class PoseNet(nn.Module):
             o["R"], o["t"] = final_pose(out, i, o["mask"], K_np[o["b"]], None if depth_np is None else depth_np[o["b"]],
                                         self.kp_model[ci].cpu().double().numpy(), float(self.diam[ci]),
                                         self.meta.model_points[obj], cfg, **extra, model_nrm=self.meta.normals(obj),
-                                        **self.meta.verification_geometry(obj, m))
+                                        **self.meta.verification_geometry(obj, m),
+                                        mesh=self.meta.mesh(obj) if m.silhouette_raster == "mesh" else None)
         tick("voting_fitting")
         n, R_c = len(objs), out["R_coarse"].detach().cpu().double().numpy()
         for i, o in enumerate(objs):

@@ -33,8 +33,8 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
                kp_model: np.ndarray, diam_m: float, model_pts: np.ndarray, cfg,
                rgb: np.ndarray | None = None, model_rgb: np.ndarray | None = None,
                twins: np.ndarray | None = None, model_nrm: np.ndarray | None = None,
-               fg: np.ndarray | None = None, axis: tuple[int, np.ndarray] | None = None
-               ) -> tuple[np.ndarray, np.ndarray]:
+               fg: np.ndarray | None = None, axis: tuple[int, np.ndarray] | None = None,
+               mesh: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(R_m2c (3, 3), t_m2c (3,) metres) of object ``i`` of ``out``.
 
     Args:
@@ -48,6 +48,8 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
         model_nrm: (M, 3) the model points' outward normals (ICP with ``graph.icp_visible``).
         fg: (H, W) bool, the image's segmented foreground (``model.rgb_translation=silhouette``, ``model.mask_shift``).
         axis: the model's near-symmetry axis (``model.hypothesis_axis_turns``), or None.
+        mesh: ((V, 3) vertices metres, (F, 3) triangles) of the model, the silhouettes' with
+            ``model.silhouette_raster=mesh`` (None: its surface points').
 
     ``model.refine=false``: the coarse rotation with the baseline head's translation when the
     network has one (trained with refine off); a network trained with refinement and
@@ -61,10 +63,11 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
     :func:`~sphpose_cli.model.silhouette.silhouette_verified_pose`.
     """
     R, t = pipeline_pose(out, i, mask, K, depth_m, kp_model, diam_m, model_pts, cfg, model_nrm)
+    sil_pts, faces = silhouette_model(cfg, model_pts, mesh)
     if depth_m is None and cfg.model.rgb_translation == "silhouette":
-        t, score = silhouette_translation(mask, K, model_pts, R, t, fg=fg)
+        t, score = silhouette_translation(mask, K, sil_pts, R, t, fg=fg, faces=faces)
         if "R_hyp" in out:               # without depth the mask verifies the hypotheses
-            R, t, _ = silhouette_verified_pose(R, t, score, out["R_hyp"][i], mask, K, model_pts, fg)
+            R, t, _ = silhouette_verified_pose(R, t, score, out["R_hyp"][i], mask, K, sil_pts, fg, faces=faces)
     if depth_m is None or ("R_hyp" not in out and cfg.model.mask_shift <= 0):
         return R, t
     obs, rc = depth_to_points(depth_m, K, mask)   # the masked depth, once: verification and mask shift
@@ -74,21 +77,32 @@ def final_pose(out: dict, i: int, mask: np.ndarray, K: np.ndarray, depth_m: np.n
                                 lambda o, p, R0, t0: icp_to_depth(o, p, R0, t0, cfg.graph, model_nrm), (depth_m, K),
                                 colour=colour, twins=twins, normals=model_nrm, axis=axis)
     if cfg.model.mask_shift > 0:
-        R, t = mask_shifted_pose(mask, K, obs, model_pts, R, t, cfg, fg, model_nrm)
+        R, t = mask_shifted_pose(mask, K, obs, model_pts, R, t, cfg, fg, model_nrm, mesh)
     return R, t
 
 
+def silhouette_model(cfg, model_pts: np.ndarray, mesh: tuple[np.ndarray, np.ndarray] | None
+                     ) -> tuple[np.ndarray, np.ndarray | None]:
+    """What the silhouettes are drawn from (``model.silhouette_raster``): ``(vertices, faces)`` of the
+    mesh with ``mesh`` and a mesh given, else ``(model_pts, None)`` (the surface points)."""
+    if cfg.model.silhouette_raster == "mesh" and mesh is not None:
+        return np.asarray(mesh[0], np.float64), np.asarray(mesh[1])
+    return model_pts, None
+
+
 def mask_shifted_pose(mask: np.ndarray, K: np.ndarray, obs: np.ndarray, model_pts: np.ndarray, R: np.ndarray,
-                      t: np.ndarray, cfg, fg: np.ndarray | None, model_nrm: np.ndarray | None = None
-                      ) -> tuple[np.ndarray, np.ndarray]:
+                      t: np.ndarray, cfg, fg: np.ndarray | None, model_nrm: np.ndarray | None = None,
+                      mesh: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``model.mask_shift`` (with depth; ours, issue #13): the pose moved in the image plane, at its depth,
     by the shift (up to ``mask_shift`` of the mask box's side) that best fits the model's silhouette to the
     mask (:func:`~sphpose_cli.model.silhouette.silhouette_translation` with the depth held; ``fg``: the
     segmentation's foreground, possible occluders), then ICP-fitted again with ``model.icp``. The depth
     pins a box seen face-on only across its face: ICP slides along it freely; the mask's outline does not.
-    ``obs``: (N, 3) the masked depth points, metres, camera frame (the ICP's; fewer than 10: no ICP)."""
-    t2, score = silhouette_translation(mask, K, model_pts, R, t, fg=fg, z_range=0.0, steps=2, rounds=1,
-                                       max_shift=float(cfg.model.mask_shift))
+    ``obs``: (N, 3) the masked depth points, metres, camera frame (the ICP's; fewer than 10: no ICP);
+    ``mesh``: as :func:`final_pose`'s."""
+    sil_pts, faces = silhouette_model(cfg, model_pts, mesh)
+    t2, score = silhouette_translation(mask, K, sil_pts, R, t, fg=fg, z_range=0.0, steps=2, rounds=1,
+                                       max_shift=float(cfg.model.mask_shift), faces=faces)
     if not np.isfinite(score):
         return R, t
     if cfg.model.icp and len(obs) >= 10:

@@ -16,7 +16,13 @@ segmentation's foreground ``F`` (other objects: possible occluders) and the back
 which is ``|M|`` where ``S = M`` and lower for a silhouette too large (it spills over the
 background) or too small (it leaves mask pixels uncovered); a silhouette over a neighbouring
 object costs only ``occluder_weight`` a pixel, since that object may hide this one.
-Numpy float64; metres, pixels.
+
+The silhouette is drawn from the model's surface points (:func:`rasterise`: every pixel a point
+falls in, closed; it covers pixels the outline only grazes and, where the points are sparser than
+the pixels, keeps holes the closing leaves: at the mini camera and 0.8 m its area is 8 % short of
+the mesh's (the print box's 2,000 points) to 8 % over it (the clamp's thin arms), a few per cent of
+the depth) or, given the mesh's triangles, by the renderers' own rule (:func:`rasterise_mesh`: the pixels whose centre the projected mesh covers;
+``model.silhouette_raster=mesh``, session 31). Numpy float64; metres, pixels.
 """
 
 from __future__ import annotations
@@ -45,6 +51,50 @@ def rasterise(uv: np.ndarray, shape: tuple[int, int], origin: tuple[int, int]) -
     out = np.zeros((h, w), bool)
     out[r[ok], c[ok]] = True
     return binary_closing(out, np.ones((3, 3), bool), border_value=0) | out
+
+
+def rasterise_mesh(uv: np.ndarray, faces: np.ndarray, shape: tuple[int, int], origin: tuple[int, int]) -> np.ndarray:
+    """A mesh's silhouette by the pixel-centre rule (the renderers' rule: one ray per pixel centre).
+
+    Scan lines: for every triangle and every pixel row its span crosses, the columns whose centres
+    lie between the row's crossings of the triangle's edges (edges included), accumulated as +1 / −1
+    at the ends of the run and summed along the row.
+
+    Args:
+        uv: (V, 2) float pixels (column, row) of the vertices, image frame; faces: (F, 3) int
+            vertex indices; shape: (h, w) of the window; origin: (row, column) of its top-left pixel.
+    Returns:
+        (h, w) bool: the pixels whose centre lies in a projected triangle.
+    """
+    h, w = shape
+    tri = np.asarray(uv, np.float64)[np.asarray(faces, np.int64)] - np.array([origin[1], origin[0]], np.float64)
+    ys = tri[:, :, 1]
+    r_lo = np.maximum(np.ceil(ys.min(1) - 1e-9), 0).astype(np.int64)
+    r_hi = np.minimum(np.floor(ys.max(1) + 1e-9), h - 1).astype(np.int64)
+    n = np.maximum(r_hi - r_lo + 1, 0)
+    out = np.zeros((h, w), bool)
+    if n.sum() == 0:
+        return out
+    f = np.repeat(np.arange(len(tri)), n)                     # one entry per (triangle, row it crosses)
+    row = r_lo[f] + np.arange(len(f)) - np.repeat(np.cumsum(n) - n, n)
+    x0, y0 = tri[:, :, 0], ys
+    x1, y1 = np.roll(x0, -1, 1), np.roll(y0, -1, 1)           # (F, 3): edge k runs vertex k → k + 1
+    dy = y1 - y0
+    slope = np.where(np.abs(dy) < 1e-12, 0.0, (x1 - x0) / np.where(np.abs(dy) < 1e-12, 1.0, dy))
+    e_lo, e_hi = np.minimum(y0, y1) - 1e-9, np.maximum(y0, y1) + 1e-9
+    e_lo[np.abs(dy) < 1e-12] = np.inf                         # an edge along a row: its ends are the other
+    y = row.astype(np.float64)[:, None]                       # edges' ends, crossed there at t = 0 or 1
+    x = x0[f] + (y - y0[f]) * slope[f]
+    on = (y >= e_lo[f]) & (y <= e_hi[f])                      # the row crosses edge k here
+    lo_x = np.where(on, x, np.inf).min(1)
+    hi_x = np.where(on, x, -np.inf).max(1)
+    c_lo = np.maximum(np.ceil(lo_x - 1e-9), 0)
+    c_hi = np.minimum(np.floor(hi_x + 1e-9), w - 1)
+    run = c_lo <= c_hi                                        # (False where the row met no edge: ±inf)
+    row, c_lo, c_hi = row[run], c_lo[run].astype(np.int64), c_hi[run].astype(np.int64)
+    diff = np.bincount(row * (w + 1) + c_lo, minlength=h * (w + 1)) \
+        - np.bincount(row * (w + 1) + c_hi + 1, minlength=h * (w + 1))
+    return np.cumsum(diff.reshape(h, w + 1)[:, :w], 1) > 0
 
 
 def _weights(mask: np.ndarray, fg: np.ndarray | None, occluder_weight: float) -> np.ndarray:
@@ -88,7 +138,8 @@ def _vertex(f: np.ndarray, k: int) -> float:
 def silhouette_translation(mask: np.ndarray, K: np.ndarray, model_pts: np.ndarray, R: np.ndarray,
                            t: np.ndarray, fg: np.ndarray | None = None, z_range: float = 0.5,
                            steps: int = 11, rounds: int = 3, max_shift: float = 0.3,
-                           occluder_weight: float = 0.25) -> tuple[np.ndarray, float]:
+                           occluder_weight: float = 0.25, faces: np.ndarray | None = None
+                           ) -> tuple[np.ndarray, float]:
     """``t_m2c`` fitted to the mask with ``R`` held.
 
     Args:
@@ -100,7 +151,10 @@ def silhouette_translation(mask: np.ndarray, K: np.ndarray, model_pts: np.ndarra
         rounds: each round searches ``steps`` depths along the ray through the previous round's
             best pose (its shift applied), over ± one of that round's steps;
         max_shift: the largest image-plane shift searched, a fraction of the mask box's side;
-        occluder_weight: the cost of a silhouette pixel on another object (see the module).
+        occluder_weight: the cost of a silhouette pixel on another object (see the module);
+        faces: (F, 3) int, the mesh's triangles, ``model_pts`` then its vertices: the silhouette
+            is the mesh's by the pixel-centre rule (:func:`rasterise_mesh`); None: the points'
+            pixels, closed (:func:`rasterise`).
     Returns:
         (t (3,) metres, score ``/ |M|`` in (−∞, 1]: 1 where the silhouette is the mask); the
         start unchanged (score −inf) when the mask is empty or the start is behind the camera.
@@ -122,6 +176,15 @@ def silhouette_translation(mask: np.ndarray, K: np.ndarray, model_pts: np.ndarra
 
     def score(tz: np.ndarray) -> tuple[float, float, float]:
         """The silhouette of ``(R, tz)`` on its own box (one pixel of margin) against the gains there."""
+        if faces is not None:
+            uv = project(pts + tz, K) + pad
+            lo = np.maximum(np.floor(uv.min(0)).astype(np.int64) - 1, pad - s)
+            hi = np.minimum(np.ceil(uv.max(0)).astype(np.int64) + 1, np.array([W, H]) + pad + s - 1)
+            if (hi < lo).any():
+                return -np.inf, 0.0, 0.0
+            (c0, r0), (c1, r1) = lo, hi
+            sil = rasterise_mesh(uv, faces, (r1 - r0 + 1, c1 - c0 + 1), (r0, c0))
+            return silhouette_score(sil, gains[r0 - s:r1 + s + 1, c0 - s:c1 + s + 1], s)
         uv = np.rint(project(pts + tz, K)) + pad
         keep = ((uv >= pad - s) & (uv < np.array([W, H]) + pad + s)).all(1)
         if not keep.any():
@@ -152,7 +215,8 @@ def silhouette_translation(mask: np.ndarray, K: np.ndarray, model_pts: np.ndarra
 
 def silhouette_verified_pose(R: np.ndarray, t: np.ndarray, score: float, R_hyp: np.ndarray, mask: np.ndarray,
                              K: np.ndarray, model_pts: np.ndarray,
-                             fg: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+                             fg: np.ndarray | None = None, faces: np.ndarray | None = None
+                             ) -> tuple[np.ndarray, np.ndarray, int]:
     """Rotation hypotheses verified by the mask (``model.hypotheses > 1`` without depth; ours).
 
     Each hypothesis's translation is fitted to the mask (:func:`silhouette_translation` from ``t``)
@@ -163,7 +227,7 @@ def silhouette_verified_pose(R: np.ndarray, t: np.ndarray, score: float, R_hyp: 
     Args:
         R: (3, 3), t: (3,) metres, the pipeline's pose with its translation fitted to the mask,
             and ``score``, that fit's (:func:`silhouette_translation`'s second value);
-        R_hyp: (k, 3, 3) ``R_m2c`` hypotheses (the head's top cells); mask, K, model_pts, fg: as
+        R_hyp: (k, 3, 3) ``R_m2c`` hypotheses (the head's top cells); mask, K, model_pts, fg, faces: as
             :func:`silhouette_translation`.
     Returns:
         ``(R, t, index)``: the kept pose; index 0 the pipeline's (also on ties), ``j ≥ 1`` hypothesis ``j − 1``.
@@ -172,7 +236,7 @@ def silhouette_verified_pose(R: np.ndarray, t: np.ndarray, score: float, R_hyp: 
     pick = 0
     for j, Rj in enumerate(R_hyp, start=1):
         Rj = np.asarray(Rj, np.float64)
-        tj, sj = silhouette_translation(mask, K, model_pts, Rj, t, fg=fg)
+        tj, sj = silhouette_translation(mask, K, model_pts, Rj, t, fg=fg, faces=faces)
         if sj > best[2]:
             best, pick = (Rj, tj, sj), j
     return best[0], best[1], pick

@@ -317,8 +317,9 @@ def test_without_depth_the_mask_verifies_every_detection(tiny, monkeypatch):
     seen = []
     real = poses.silhouette_verified_pose
 
-    def spy(R, t, score, R_hyp, mask, K, model_pts, fg):
-        res = real(R, t, score, R_hyp, mask, K, model_pts, fg)
+    def spy(R, t, score, R_hyp, mask, K, model_pts, fg, faces=None):
+        assert faces is None                      # the profile's silhouette: the surface points
+        res = real(R, t, score, R_hyp, mask, K, model_pts, fg, faces=faces)
         seen.append((R_hyp, res))
         return res
 

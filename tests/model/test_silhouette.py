@@ -6,7 +6,8 @@ import pytest
 
 from sphpose_cli.geometry.camera import project
 from sphpose_cli.geometry.rotations import random_rotations
-from sphpose_cli.model.silhouette import rasterise, silhouette_score, silhouette_translation, silhouette_verified_pose
+from sphpose_cli.model.silhouette import (rasterise, rasterise_mesh, silhouette_score, silhouette_translation,
+                                         silhouette_verified_pose)
 
 K = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
 
@@ -147,11 +148,11 @@ def test_posenet_shifts_every_depth_detection_only_with_the_key(tiny, monkeypatc
     calls = []
     real = poses.mask_shifted_pose
 
-    def spy(mask, K, obs, model_pts, R, t, cfg, fg, model_nrm=None):
+    def spy(mask, K, obs, model_pts, R, t, cfg, fg, model_nrm=None, mesh=None):
         assert fg is not None and fg.shape == mask.shape and fg[mask].all()
         assert obs.shape == (int(mask.sum()), 3)          # the masked depth, every pixel valid here
         calls.append(cfg.model.mask_shift)
-        return real(mask, K, obs, model_pts, R, t, cfg, fg, model_nrm)
+        return real(mask, K, obs, model_pts, R, t, cfg, fg, model_nrm, mesh)
 
     monkeypatch.setattr(poses, "mask_shifted_pose", spy)
     for sets, depth, want in ((["model.mask_shift=0.15"], True, 4), ([], True, 0), (["model.mask_shift=0.15"], False, 0)):
@@ -160,3 +161,143 @@ def test_posenet_shifts_every_depth_detection_only_with_the_key(tiny, monkeypatc
         net.cfg.model.oracle_masks = True
         net.predict(batch["rgb"], batch["depth"] if depth else None, batch["K"], batch["instances"])
         assert calls == [0.15] * want
+
+
+# ---------------------------------------------------------------- the mesh's silhouette (session 31)
+
+
+def test_rasterise_mesh_by_hand():
+    """The pixel-centre rule, edges included: a square of two triangles with corners on pixel centres
+    (0, 0) and (3, 2) covers those 4 × 3 centres; a triangle whose corners lie between centres covers
+    exactly the centres inside it (checked by hand below); a window's origin shifts it."""
+    uv = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 2.0], [0.0, 2.0]])
+    sq = np.array([[0, 1, 2], [0, 2, 3]])
+    assert rasterise_mesh(uv, sq, (4, 5), (0, 0)).astype(int).tolist() == [
+        [1, 1, 1, 1, 0], [1, 1, 1, 1, 0], [1, 1, 1, 1, 0], [0, 0, 0, 0, 0]]
+    # corners (0.5, 0.5), (4.5, 0.5), (0.5, 3.5): centres (c, r) with c ≥ 1, r ≥ 1, c + 4/3 r ≤ 4.5 + 2/3
+    tri = np.array([[0.5, 0.5], [4.5, 0.5], [0.5, 3.5]])
+    got = rasterise_mesh(tri, np.array([[0, 1, 2]]), (4, 5), (0, 0))
+    want = np.zeros((4, 5), bool)
+    for r in range(4):
+        for c in range(5):
+            want[r, c] = c >= 0.5 and r >= 0.5 and 3 * (c - 0.5) + 4 * (r - 0.5) <= 12
+    assert np.array_equal(got, want) and got.sum() == 6
+    shifted = rasterise_mesh(uv + [10.0, 20.0], sq, (4, 5), (20, 10))     # (row, column) origin
+    assert np.array_equal(shifted, rasterise_mesh(uv, sq, (4, 5), (0, 0)))
+    assert not rasterise_mesh(uv + 100.0, sq, (4, 5), (0, 0)).any()       # outside the window
+
+
+def _cast(mesh_v, faces, shape, origin):
+    """The renderers' rule by ray casting (trimesh, numpy intersector): one ray per pixel centre."""
+    import trimesh
+    from trimesh.ray.ray_triangle import RayMeshIntersector
+
+    h, w = shape
+    rr, cc = np.mgrid[origin[0]:origin[0] + h, origin[1]:origin[1] + w]
+    d = np.stack([cc.ravel(), rr.ravel(), np.ones(cc.size)], 1) @ np.linalg.inv(K).T
+    hit = RayMeshIntersector(trimesh.Trimesh(mesh_v, faces, process=False)).intersects_any(np.zeros_like(d), d)
+    return hit.reshape(shape)
+
+
+@pytest.mark.parametrize("shape_name", ["box", "torus"])
+def test_rasterise_mesh_is_the_ray_casters_silhouette(shape_name):
+    """Posed at random, a convex box and a torus (a hole through it) projected and rasterised cover
+    exactly the pixels whose centre's ray hits the mesh."""
+    import trimesh
+
+    mesh = (trimesh.creation.box((0.12, 0.06, 0.04)) if shape_name == "box"
+            else trimesh.creation.torus(0.05, 0.015, major_sections=24, minor_sections=12))
+    rng = np.random.default_rng(4)
+    for R in random_rotations(3, rng):
+        v = mesh.vertices @ R.T + np.array([0.013, -0.021, 0.55])
+        uv = project(v, K)
+        (c0, r0), (c1, r1) = np.floor(uv.min(0)).astype(int) - 1, np.ceil(uv.max(0)).astype(int) + 1
+        shape, origin = (r1 - r0 + 1, c1 - c0 + 1), (r0, c0)
+        got = rasterise_mesh(uv, mesh.faces, shape, origin)
+        assert got.sum() > 500
+        assert np.array_equal(got, _cast(v, mesh.faces, shape, origin))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_mesh_silhouette_recovers_the_pose_the_points_miss(seed):
+    """A box's mask drawn as a renderer draws it (its mesh, pixel centres): the fit that draws the mesh
+    the same way puts the translation within 2 mm (0.3 % of the depth); the surface points' pixels,
+    one point per pixel centre's square, cover a larger silhouette and miss by more."""
+    import trimesh
+
+    mesh = trimesh.creation.box((0.10, 0.06, 0.04))
+    rng = np.random.default_rng(seed)
+    R = random_rotations(1, rng)[0]
+    t = np.array([0.03, -0.02, 0.6])
+    uv = project(mesh.vertices @ R.T + t, K)
+    mask = rasterise_mesh(uv, mesh.faces, (240, 320), (0, 0))
+    start = t * np.array([1.0, 1.0, 1.3]) + np.array([0.01, 0.008, 0.0])
+    fit_mesh, score = silhouette_translation(mask, K, mesh.vertices, R, start, faces=mesh.faces)
+    fit_pts, _ = silhouette_translation(mask, K, box_points(size=(0.10, 0.06, 0.04), seed=seed), R, start)
+    assert np.linalg.norm(fit_mesh - t) < 0.002 and score > 0.97
+    assert np.linalg.norm(fit_pts - t) > np.linalg.norm(fit_mesh - t)
+
+
+def test_meta_keeps_meshes_and_reads_them_for_an_older_run(tmp_path):
+    """The synthetic objects' meshes ride in the checkpoint's dict (metres, triangles); a dict without
+    them (an older run) reads as None and ``with_meshes`` fills the same; quads split into triangle fans."""
+    from types import SimpleNamespace
+
+    from sphpose_cli.data.bop import BopDataset
+    from sphpose_cli.data.synthetic.prepare import prepare_synthetic
+    from sphpose_cli.model.meta import DatasetMeta, model_meshes
+
+    prepare_synthetic(tmp_path / "ds", "mini", seed=7, limit_frames=1, limit_scenes=1, noise=False)
+    ds = BopDataset(tmp_path / "ds")
+    meta = DatasetMeta.from_dataset(ds, num_points=100)
+    back = DatasetMeta.from_dict(meta.to_dict())
+    for i in meta.obj_ids:
+        v, f = back.mesh(i)
+        np.testing.assert_allclose(v, ds.model(i).vertices, atol=1e-6)      # metres, as the reader's
+        assert f.dtype == np.int32 and np.array_equal(f, ds.model(i).faces)
+    old = meta.to_dict()
+    del old["model_meshes"]
+    old_meta = DatasetMeta.from_dict(old)
+    assert old_meta.mesh(meta.obj_ids[0]) is None
+    old_meta.with_meshes(ds)
+    assert all(np.array_equal(old_meta.mesh(i)[1], meta.mesh(i)[1]) for i in meta.obj_ids)
+    quad = SimpleNamespace(vertices=np.eye(4, 3), faces=np.array([[0, 1, 2, 3]]))
+    cloud = SimpleNamespace(vertices=np.eye(3), faces=None)
+    fake = SimpleNamespace(obj_ids=[1, 2], model=lambda i: quad if i == 1 else cloud)
+    meshes = model_meshes(fake)
+    assert meshes[1][1].tolist() == [[0, 1, 2], [0, 2, 3]] and meshes[2][1].shape == (0, 3)
+
+
+def test_posenet_draws_the_mesh_only_with_the_key(tiny, monkeypatch):
+    """Through ``PoseNet.predict`` without depth: with ``model.silhouette_raster=mesh`` every fit to the
+    mask draws the object's mesh (its vertices and triangles handed over), with ``points`` none does,
+    and a meta without meshes falls back to the points."""
+    import torch
+    import trimesh
+
+    import sphpose_cli.model.poses as poses
+    from sphpose_cli.config import with_inference_overrides
+    from sphpose_cli.model.network import build_model
+
+    torch.manual_seed(0)
+    meta = tiny.meta()
+    net = build_model(tiny.config(), meta)
+    boxes = {i: trimesh.creation.box(2 * np.abs(meta.model_points[i]).max(0)) for i in meta.obj_ids}
+    batch = tiny.batch()
+    calls = []
+    real = poses.silhouette_translation
+
+    def spy(mask, K, pts, R, t, fg=None, faces=None, **kw):
+        calls.append(None if faces is None else (len(pts), len(faces)))
+        return real(mask, K, pts, R, t, fg=fg, faces=faces, **kw)
+
+    monkeypatch.setattr(poses, "silhouette_translation", spy)
+    for raster, meshes, want in (("mesh", True, (8, 12)), ("points", True, None), ("mesh", False, None)):
+        calls.clear()
+        meta.model_meshes = {i: (b.vertices.astype(np.float32), b.faces.astype(np.int32))
+                             for i, b in boxes.items()} if meshes else None
+        net.cfg = with_inference_overrides(tiny.config(), ["model.rgb_translation=silhouette", "model.use_depth=false",
+                                                           f"model.silhouette_raster={raster}"])
+        net.cfg.model.oracle_masks = True
+        net.predict(batch["rgb"], None, batch["K"], batch["instances"])
+        assert calls == [want] * 4
