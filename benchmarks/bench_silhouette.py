@@ -62,8 +62,8 @@ def main() -> None:
     notes = (f"Median over {args.poses} poses per object; the mask is the mesh's own silhouette (the pixel-centre "
              f"rule), so the mesh's error is the search's resolution. Load average before: "
              f"{', '.join(f'{x:.2f}' for x in load_before)}; after: {', '.join(f'{x:.2f}' for x in os.getloadavg())}.")
-    write_result("silhouette", f"OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_silhouette.py --poses {args.poses}",
-                 rows, notes)
+    command = f"OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_silhouette.py --poses {args.poses}"
+    write_result("silhouette", command, rows, notes)
 
 
 if __name__ == "__main__":

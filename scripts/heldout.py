@@ -136,7 +136,9 @@ def main(argv: list[str]) -> None:
     name = meta["dataset"]["name"]
     if not name.startswith("synthetic-"):
         _fail(f"{run}/run.json: trained on {name!r}, not a synthetic render")
-    profile = name.split("-", 1)[1]
+    cfg_file = run / "config.json"         # the training's profile (a render's name may carry more: synthetic-mini-x4)
+    profile = json.loads(cfg_file.read_text()).get("profile") if cfg_file.is_file() else None
+    profile = profile or name.split("-", 1)[1]
     tag = o["tag"] or ("_".join(s.replace("=", "-") for s in o["set"]) or "default")
     out = run / "heldout" / tag
     sets = [a for s in o["set"] for a in ("--set", s)]

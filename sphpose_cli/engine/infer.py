@@ -311,8 +311,8 @@ def infer_split(run: LoadedRun, data: Path, split: str, out_csv: Path, progress:
     verified = m.hypotheses > 1 or m.twin_check
     if verified and m.hypothesis_twins and m.hypothesis_colour > 0 and hasattr(run.model.meta, "with_colours"):
         run.model.meta.with_colours(ds)   # a run from before the meta kept its models' colours
-    if m.silhouette_raster == "mesh" and hasattr(run.model.meta, "with_meshes"):
-        run.model.meta.with_meshes(ds)    # a run from before the meta kept its models' meshes
+    if m.silhouette_raster == "mesh":
+        run.model.meta.with_meshes(ds)    # the meshes come from the dataset: a checkpoint holds none
     frames = split_frames(ds, [split])
     if not frames:
         raise SphposeError(f"{ds.root}: split {split!r} holds no frames")

@@ -5,7 +5,8 @@ names, the ADD(-S) symmetric flags, the models' symmetries (BOP ``symmetries_dis
 ``symmetries_continuous`` in metres, for symmetry-aware training targets), surface points (with normals) sampled from each model for
 the losses, the K + 1 keypoints of the graph branch, diameters, the mean object depth (plane
 initialisation without depth) and the image size. ``to_dict``/``from_dict`` make it part of a
-checkpoint, so ``sphpose infer`` needs only the run folder.
+checkpoint, so ``sphpose infer`` needs only the run folder (the models' meshes, for the mesh
+silhouette, are the exception: read from the dataset ``sphpose infer --data`` names).
 """
 
 from __future__ import annotations
@@ -32,8 +33,9 @@ class DatasetMeta:
         colours × texture, ``model/colour.py``), or absent (runs before issue #13's session 10:
         :meth:`with_colours` reads them from the dataset's models).
     model_meshes: obj_id → ((V, 3) float32 vertices, metres, model frame; (F, 3) int32 triangles),
-        the models' meshes (the silhouette's ``model.silhouette_raster=mesh``), or absent (runs
-        before issue #13's session 31: :meth:`with_meshes` reads them from the dataset).
+        the models' meshes (the silhouette's ``model.silhouette_raster=mesh``), or absent. Kept in
+        memory only, never in a checkpoint (a real dataset's meshes run to millions of numbers):
+        a meta read back from one has none until :meth:`with_meshes` reads them from the dataset.
     keypoints: obj_id → (K+1, 3) float32 metres, model frame (rows 0..K-1 FPS, row K centre).
     diameters_m: obj_id → diameter, metres. mean_depth_m: mean GT z of the training split.
     image_size: (W, H) pixels.
@@ -188,8 +190,6 @@ class DatasetMeta:
                 "mean_depth_m": float(self.mean_depth_m), "image_size": list(self.image_size),
                 "dataset_name": self.dataset_name,
                 "model_colours": None if self.model_colours is None else arr(self.model_colours),
-                "model_meshes": None if self.model_meshes is None else {
-                    str(k): [np.asarray(v).tolist(), np.asarray(f).tolist()] for k, (v, f) in self.model_meshes.items()},
                 "symmetries_discrete": None if self.symmetries_discrete is None else arr(self.symmetries_discrete),
                 "symmetries_continuous": None if self.symmetries_continuous is None else {
                     str(k): [{"axis": np.asarray(s["axis"]).tolist(), "offset": np.asarray(s["offset"]).tolist()}
@@ -208,9 +208,6 @@ class DatasetMeta:
                    model_normals=None if d.get("model_normals") is None else arr(d["model_normals"]),
                    dataset_name=d.get("dataset_name", ""),
                    model_colours=None if d.get("model_colours") is None else arr(d["model_colours"]),
-                   model_meshes=None if d.get("model_meshes") is None else {
-                       int(k): (np.asarray(v, np.float32).reshape(-1, 3), np.asarray(f, np.int32).reshape(-1, 3))
-                       for k, (v, f) in d["model_meshes"].items()},
                    # absent in checkpoints before issue #13: no symmetries known (targets as given)
                    symmetries_discrete=None if d.get("symmetries_discrete") is None else {
                        int(k): np.asarray(v, np.float64).reshape(-1, 4, 4) for k, v in d["symmetries_discrete"].items()},

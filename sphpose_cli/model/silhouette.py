@@ -21,8 +21,9 @@ The silhouette is drawn from the model's surface points (:func:`rasterise`: ever
 falls in, closed; it covers pixels the outline only grazes and, where the points are sparser than
 the pixels, keeps holes the closing leaves: at the mini camera and 0.8 m its area is 8 % short of
 the mesh's (the print box's 2,000 points) to 8 % over it (the clamp's thin arms), a few per cent of
-the depth) or, given the mesh's triangles, by the renderers' own rule (:func:`rasterise_mesh`: the pixels whose centre the projected mesh covers;
-``model.silhouette_raster=mesh``, session 31). Numpy float64; metres, pixels.
+the depth) or, given the mesh's triangles, by the renderers' own rule (:func:`rasterise_mesh`: the
+pixels whose centre the projected mesh covers; ``model.silhouette_raster=mesh``, session 31).
+Numpy float64; metres, pixels.
 """
 
 from __future__ import annotations

@@ -238,9 +238,10 @@ def test_mesh_silhouette_recovers_the_pose_the_points_miss(seed):
     assert np.linalg.norm(fit_pts - t) > np.linalg.norm(fit_mesh - t)
 
 
-def test_meta_keeps_meshes_and_reads_them_for_an_older_run(tmp_path):
-    """The synthetic objects' meshes ride in the checkpoint's dict (metres, triangles); a dict without
-    them (an older run) reads as None and ``with_meshes`` fills the same; quads split into triangle fans."""
+def test_meta_reads_meshes_from_the_dataset_never_from_a_checkpoint(tmp_path):
+    """The synthetic objects' meshes are in a dataset's meta (metres, triangles, as the reader gives them),
+    not in its checkpoint dict: read back, a meta has none until ``with_meshes`` reads the same from the
+    dataset; quads split into triangle fans, a point cloud has no triangles."""
     from types import SimpleNamespace
 
     from sphpose_cli.data.bop import BopDataset
@@ -250,17 +251,16 @@ def test_meta_keeps_meshes_and_reads_them_for_an_older_run(tmp_path):
     prepare_synthetic(tmp_path / "ds", "mini", seed=7, limit_frames=1, limit_scenes=1, noise=False)
     ds = BopDataset(tmp_path / "ds")
     meta = DatasetMeta.from_dataset(ds, num_points=100)
-    back = DatasetMeta.from_dict(meta.to_dict())
     for i in meta.obj_ids:
-        v, f = back.mesh(i)
+        v, f = meta.mesh(i)
         np.testing.assert_allclose(v, ds.model(i).vertices, atol=1e-6)      # metres, as the reader's
         assert f.dtype == np.int32 and np.array_equal(f, ds.model(i).faces)
-    old = meta.to_dict()
-    del old["model_meshes"]
-    old_meta = DatasetMeta.from_dict(old)
-    assert old_meta.mesh(meta.obj_ids[0]) is None
-    old_meta.with_meshes(ds)
-    assert all(np.array_equal(old_meta.mesh(i)[1], meta.mesh(i)[1]) for i in meta.obj_ids)
+    assert "model_meshes" not in meta.to_dict()
+    back = DatasetMeta.from_dict(meta.to_dict())
+    assert back.mesh(meta.obj_ids[0]) is None
+    assert back.with_meshes(ds) is back
+    for i in meta.obj_ids:
+        assert np.array_equal(back.mesh(i)[0], meta.mesh(i)[0]) and np.array_equal(back.mesh(i)[1], meta.mesh(i)[1])
     quad = SimpleNamespace(vertices=np.eye(4, 3), faces=np.array([[0, 1, 2, 3]]))
     cloud = SimpleNamespace(vertices=np.eye(3), faces=None)
     fake = SimpleNamespace(obj_ids=[1, 2], model=lambda i: quad if i == 1 else cloud)

@@ -1,7 +1,10 @@
 """What is wrong with the RGB-only masks: per GT instance of the test split, its class's detection (the
 inference rule, one refiner round) against its GT visible mask.
 
-    PYTHONPATH=$PWD .venv/bin/python results/trials/sil-mesh-s31/maskkinds.py RUN [DATASET]
+    PYTHONPATH=$PWD .venv/bin/python results/trials/sil-mesh-s31/maskkinds.py RUN [DATASET [ROLE [EVERY]]]
+
+ROLE: the split role scored (``test`` by default; ``train``: the frames the network learnt on), every EVERY-th
+frame of it (1 by default).
 
 Per object: instances, missed (no detection of its class), median recall |m ∩ g| / |g| and precision
 |m ∩ g| / |m|, the shares with recall < 0.7 and precision < 0.7, and where the GT pixels the detection
@@ -14,19 +17,22 @@ import numpy as np
 import torch
 
 from sphpose_cli.data.bop import BopDataset
-from sphpose_cli.data.loader import PoseDataset
+from sphpose_cli.data.loader import PoseDataset, split_frames
 from sphpose_cli.engine.infer import load_run
 from sphpose_cli.model.instances import image_objects
 
 torch.set_num_threads(1)
 run = sys.argv[1]
 name = sys.argv[2] if len(sys.argv) > 2 else "synthetic-mini"
+role = sys.argv[3] if len(sys.argv) > 3 else "test"
+every = int(sys.argv[4]) if len(sys.argv) > 4 else 1
 ds = BopDataset(f"datasets/{name}")
 loaded = load_run(run)
 net, cfg, meta = loaded.model, loaded.cfg, loaded.meta
 cfg.model.mask_refine_rounds = 1
 net.eval()
-items = PoseDataset(ds, ds.split_role("test"), meta, cfg, train=False)
+items = PoseDataset(ds, ds.split_role(role), meta, cfg, train=False,
+                    frames=split_frames(ds, ds.split_role(role))[::every])
 rows = []
 with torch.no_grad():
     for i in range(len(items)):
@@ -51,7 +57,7 @@ with torch.no_grad():
                          (rest & other).sum() / n_rest, (rest & ~other & seg_fg).sum() / n_rest,
                          (rest & ~other & ~seg_fg).sum() / n_rest))
 a = np.array(rows, float)
-print(f"{run} {name}: {len(a)} instances, missed {int(a[:, 1].sum())}")
+print(f"{run} {name} {role} (every {every}): {len(a)} instances, missed {int(a[:, 1].sum())}")
 print("object       n  missed  recall  precision  recall<0.7  precision<0.7  rest:other  rest:unassigned  rest:background")
 for c in np.unique(a[:, 0]).astype(int):
     b = a[a[:, 0] == c]
