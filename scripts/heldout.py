@@ -24,6 +24,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from sphpose_cli.engine.runconfig import read_run_config
 from sphpose_cli.eval.scoring import read_errors_csv
 from sphpose_cli.eval.tables import ObjectSpec, ycb_table
 
@@ -136,9 +137,8 @@ def main(argv: list[str]) -> None:
     name = meta["dataset"]["name"]
     if not name.startswith("synthetic-"):
         _fail(f"{run}/run.json: trained on {name!r}, not a synthetic render")
-    cfg_file = run / "config.json"         # the training's profile (a render's name may carry more: synthetic-mini-x4)
-    profile = json.loads(cfg_file.read_text()).get("profile") if cfg_file.is_file() else None
-    profile = profile or name.split("-", 1)[1]
+    # the training's profile (a render's name may carry more: synthetic-mini-x4)
+    profile = read_run_config(run)[0].get("profile") or name.split("-", 1)[1]
     tag = o["tag"] or ("_".join(s.replace("=", "-") for s in o["set"]) or "default")
     out = run / "heldout" / tag
     sets = [a for s in o["set"] for a in ("--set", s)]

@@ -114,6 +114,8 @@ class _Trainer:
                                    "resume with the run's options or train into another --out")
             self.meta = fx.meta_from_dict(ck["meta"])
             check_compatible(ck, latest, signature=dataset_signature(self.ds))
+            if hasattr(self.meta, "with_meshes"):   # the models' meshes are the dataset's, never a checkpoint's
+                self.meta.with_meshes(self.ds)
         else:
             self.meta = fx.make_meta(self.ds, cfg)
         self.cfg = cfg

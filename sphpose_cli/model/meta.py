@@ -237,15 +237,12 @@ def _continuous(s: dict) -> dict:
 
 def model_meshes(ds) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """obj_id → ((V, 3) float32 vertices, metres, model frame; (F, 3) int32 triangles) of ``ds``'s
-    models (polygons split into fans of triangles; a point-cloud model or ragged polygons: no triangles)."""
+    models (the PLY reader has split polygons into triangles; a point-cloud model: no triangles)."""
     out = {}
     for i in ds.obj_ids:
         mesh = ds.model(i)
-        poly = np.zeros((0, 3), np.int64) if mesh.faces is None else np.asarray(mesh.faces)
-        if poly.ndim != 2 or poly.shape[1] < 3 or poly.dtype == object:
-            poly = np.zeros((0, 3), np.int64)
-        faces = np.concatenate([poly[:, [0, j, j + 1]] for j in range(1, poly.shape[1] - 1)])
-        out[int(i)] = (np.asarray(mesh.vertices, np.float32).reshape(-1, 3), faces.astype(np.int32))
+        faces = np.zeros((0, 3), np.int32) if mesh.faces is None else np.asarray(mesh.faces, np.int32).reshape(-1, 3)
+        out[int(i)] = (np.asarray(mesh.vertices, np.float32).reshape(-1, 3), faces)
     return out
 
 

@@ -373,7 +373,7 @@ class PoseNet(nn.Module):
                                         self.kp_model[ci].cpu().double().numpy(), float(self.diam[ci]),
                                         self.meta.model_points[obj], cfg, **extra, model_nrm=self.meta.normals(obj),
                                         **self.meta.verification_geometry(obj, m),
-                                        mesh=self.meta.mesh(obj) if m.silhouette_raster == "mesh" else None)
+                                        mesh=self.meta.mesh(obj))
         tick("voting_fitting")
         n, R_c = len(objs), out["R_coarse"].detach().cpu().double().numpy()
         for i, o in enumerate(objs):

@@ -177,22 +177,21 @@ def silhouette_translation(mask: np.ndarray, K: np.ndarray, model_pts: np.ndarra
 
     def score(tz: np.ndarray) -> tuple[float, float, float]:
         """The silhouette of ``(R, tz)`` on its own box (one pixel of margin) against the gains there."""
-        if faces is not None:
-            uv = project(pts + tz, K) + pad
+        uv = project(pts + tz, K) + pad
+        if faces is None:                   # the points' pixels: those that stay within s of the image
+            uv = np.rint(uv)
+            uv = uv[((uv >= pad - s) & (uv < np.array([W, H]) + pad + s)).all(1)]
+            if not len(uv):
+                return -np.inf, 0.0, 0.0
+            lo, hi = uv.min(0).astype(np.int64) - 1, uv.max(0).astype(np.int64) + 1
+        else:                               # the mesh's box, cut to the same reach
             lo = np.maximum(np.floor(uv.min(0)).astype(np.int64) - 1, pad - s)
             hi = np.minimum(np.ceil(uv.max(0)).astype(np.int64) + 1, np.array([W, H]) + pad + s - 1)
             if (hi < lo).any():
                 return -np.inf, 0.0, 0.0
-            (c0, r0), (c1, r1) = lo, hi
-            sil = rasterise_mesh(uv, faces, (r1 - r0 + 1, c1 - c0 + 1), (r0, c0))
-            return silhouette_score(sil, gains[r0 - s:r1 + s + 1, c0 - s:c1 + s + 1], s)
-        uv = np.rint(project(pts + tz, K)) + pad
-        keep = ((uv >= pad - s) & (uv < np.array([W, H]) + pad + s)).all(1)
-        if not keep.any():
-            return -np.inf, 0.0, 0.0
-        uv = uv[keep]
-        (c0, r0), (c1, r1) = uv.min(0).astype(np.int64) - 1, uv.max(0).astype(np.int64) + 1
-        sil = rasterise(uv, (r1 - r0 + 1, c1 - c0 + 1), (r0, c0))
+        (c0, r0), (c1, r1) = lo, hi
+        shape, origin = (r1 - r0 + 1, c1 - c0 + 1), (r0, c0)
+        sil = rasterise(uv, shape, origin) if faces is None else rasterise_mesh(uv, faces, shape, origin)
         return silhouette_score(sil, gains[r0 - s:r1 + s + 1, c0 - s:c1 + s + 1], s)
 
     base, span, best = t.copy(), float(z_range), -np.inf

@@ -118,6 +118,17 @@ def test_ply_linemod_style_ascii(tmp_path):
     assert ply.faces.tolist() == [[0, 1, 2]] and ply.colors[1].tolist() == [0, 255, 0]
 
 
+def test_ply_polygons_become_triangle_fans(tmp_path):
+    """A quad and a triangle in one face list: the quad as the fan (0, 1, 2), (0, 2, 3), the triangle as
+    it is (what the mesh silhouette, ``meta.model_meshes``, relies on)."""
+    text = ("ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\nproperty float z\n"
+            "element face 2\nproperty list uchar int vertex_indices\nend_header\n"
+            "0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 2 0\n4 0 1 2 3\n3 2 3 4\n")
+    p = tmp_path / "quad.ply"
+    p.write_text(text)
+    assert read_ply(p).faces.tolist() == [[0, 1, 2], [0, 2, 3], [2, 3, 4]]
+
+
 def test_atomic_write_mode_follows_umask(tmp_path):
     import os
 

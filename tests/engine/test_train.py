@@ -189,9 +189,22 @@ def test_best_checkpoint_follows_validation(toy_data, tmp_path, factory, monkeyp
     assert (tmp_path / "r" / "learning_curve.png").stat().st_size > 1000
 
 
-def test_resume_is_bit_for_bit_on_the_real_network(toy_data, tmp_path):
+def test_resume_is_bit_for_bit_on_the_real_network(toy_data, tmp_path, monkeypatch):
     """The same check with PoseNet (segmentation, spherical head, graph): its randomness (dropout,
-    Poisson-disc sampling seeded from the torch RNG) must be restored too."""
+    Poisson-disc sampling seeded from the torch RNG) must be restored too; the resumed meta, read from
+    a checkpoint that holds no meshes, gets the dataset's (``DatasetMeta.with_meshes``), as a fresh one has."""
+    from sphpose_cli.model.meta import DatasetMeta
+
+    filled = []
+    real = DatasetMeta.with_meshes
+
+    def spy(self, ds):
+        assert self.model_meshes is None
+        out = real(self, ds)
+        filled.append(sorted(self.model_meshes))
+        return out
+
+    monkeypatch.setattr(DatasetMeta, "with_meshes", spy)
     # the epochs' resume (the object phase's is test_object_phase_runs_first_and_resumes_bit_for_bit)
     kw = dict(epochs=2, overrides=["train.batch_size=4", "train.log_every=1", "train.object_steps=0"])
     run_train(_opts(toy_data, tmp_path / "straight", **kw))
@@ -201,8 +214,10 @@ def test_resume_is_bit_for_bit_on_the_real_network(toy_data, tmp_path):
             raise KeyboardInterrupt
 
     assert run_train(_opts(toy_data, tmp_path / "killed", **kw), ProgressLog(killer)).status == "interrupted"
+    assert filled == []                                      # fresh runs build their meshes with the meta
     run_train(_opts(toy_data, tmp_path / "killed", resume=True, **kw))
     assert _same(_weights(tmp_path / "straight"), _weights(tmp_path / "killed"))
+    assert len(filled) == 1 and filled[0]                    # the resume read every object's mesh
 
 
 ZOOM = ["train.batch_size=4", "train.log_every=1", "model.crop_input=image", "model.zoom_size=16",

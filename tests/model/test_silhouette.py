@@ -241,7 +241,7 @@ def test_mesh_silhouette_recovers_the_pose_the_points_miss(seed):
 def test_meta_reads_meshes_from_the_dataset_never_from_a_checkpoint(tmp_path):
     """The synthetic objects' meshes are in a dataset's meta (metres, triangles, as the reader gives them),
     not in its checkpoint dict: read back, a meta has none until ``with_meshes`` reads the same from the
-    dataset; quads split into triangle fans, a point cloud has no triangles."""
+    dataset; a point cloud has no triangles, and no mesh."""
     from types import SimpleNamespace
 
     from sphpose_cli.data.bop import BopDataset
@@ -261,11 +261,11 @@ def test_meta_reads_meshes_from_the_dataset_never_from_a_checkpoint(tmp_path):
     assert back.with_meshes(ds) is back
     for i in meta.obj_ids:
         assert np.array_equal(back.mesh(i)[0], meta.mesh(i)[0]) and np.array_equal(back.mesh(i)[1], meta.mesh(i)[1])
-    quad = SimpleNamespace(vertices=np.eye(4, 3), faces=np.array([[0, 1, 2, 3]]))
     cloud = SimpleNamespace(vertices=np.eye(3), faces=None)
-    fake = SimpleNamespace(obj_ids=[1, 2], model=lambda i: quad if i == 1 else cloud)
-    meshes = model_meshes(fake)
-    assert meshes[1][1].tolist() == [[0, 1, 2], [0, 2, 3]] and meshes[2][1].shape == (0, 3)
+    fake = SimpleNamespace(obj_ids=[2], model=lambda i: cloud)
+    assert model_meshes(fake)[2][1].shape == (0, 3)
+    assert DatasetMeta(obj_ids=[2], names=["c"], symmetric=[False], model_points={}, keypoints={}, diameters_m={},
+                       mean_depth_m=0.5, image_size=(4, 4), model_meshes=model_meshes(fake)).mesh(2) is None
 
 
 def test_posenet_draws_the_mesh_only_with_the_key(tiny, monkeypatch):
