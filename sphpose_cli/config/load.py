@@ -51,6 +51,7 @@ SINCE_KEYS = ("data.inplane_rot_deg", "sphere.norm", "model.crop_input", "model.
               "model.crop_classify", "model.class_seg_weight", "loss.w_cls", "train.object_lr_scale",
               "train.object_phase_lr_scale", "data.crop_shift", "data.crop_scale", "sphere.act_grid_beta",
               "seg.centre_offsets", "loss.w_offset", "model.mask_refiner", "loss.w_mask", "loss.mask_from_seg",
+              "loss.seg_topk",
               # inference keys, but an older run infers as it did (its predictions reproduce)
               "model.hypothesis_twins", "model.hypothesis_colour", "model.base_centre",
               "graph.icp_visible", "graph.icp_start_corr_m", "model.t_align", "model.hypothesis_flips",

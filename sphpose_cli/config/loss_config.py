@@ -30,6 +30,9 @@ class LossConfig(Section):
     seg_dice: weight of a soft Dice loss (1 − Dice, mean over the object classes present in the
         batch) added to the segmentation CE inside ``w_seg`` (ours, issue #13; 0 = the paper's CE):
         per-pixel CE lets large background areas outweigh a small object's pixels.
+    seg_topk: the fraction of each batch's pixels, those of the largest CE, that the segmentation's CE is
+        averaged over (Panoptic-DeepLab's hard-pixel mining, its 0.2; ours, issue #13; 1 = every pixel, the
+        paper's): the pixels already right stop diluting the gradient of the objects still missed.
     w_trans: weight of an L1 loss on the baseline head's translation alone (diameters; ours,
         issue #13; 0 = off, the paper's): its point loss mixes the translation with a rotation
         error that stays large for the asymmetric objects, and the keypoints are anchored on it.
@@ -53,6 +56,7 @@ class LossConfig(Section):
     sym_steps: int = 36
     sph_soft_sigma_deg: float = 0.0
     seg_dice: float = 0.0
+    seg_topk: float = 1.0
     w_trans: float = 0.0
     w_field: float = 1.0
     w_cls: float = 1.0
@@ -67,3 +71,5 @@ class LossConfig(Section):
         check.one_of(self.key("sym_target"), self.sym_target, SYM_TARGETS)
         check.at_least(self.key("sym_steps"), self.sym_steps, 1)
         check.fraction(self.key("mask_from_seg"), self.mask_from_seg)
+        check.positive(self.key("seg_topk"), self.seg_topk)
+        check.fraction(self.key("seg_topk"), self.seg_topk)

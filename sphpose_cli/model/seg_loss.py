@@ -32,15 +32,35 @@ def soft_dice_loss(logits: torch.Tensor, label: torch.Tensor, eps: float = 1.0) 
     return 1.0 - dice[present].mean()
 
 
-def seg_loss(logits: torch.Tensor, label: torch.Tensor, w_dice: float = 0.0) -> torch.Tensor:
-    """Cross-entropy + ``w_dice`` × :func:`soft_dice_loss` (``loss.seg_dice``).
+def bootstrapped_ce(logits: torch.Tensor, label: torch.Tensor, top_k: float = 1.0) -> torch.Tensor:
+    """The mean per-pixel cross-entropy over the ``top_k`` fraction of the batch's pixels with the largest one.
+
+    Panoptic-DeepLab's (detectron2's ``DeepLabCE``) hard-pixel mining: the pixels the network already
+    gets right stop diluting the gradient of those it gets wrong. ``top_k = 1`` is the plain mean (the paper's).
+
+    Args:
+        logits: (B, C, H, W) float; label: (B, H, W) int64 in [0, C). top_k: in (0, 1].
+    Returns:
+        () float tensor, nats: the mean of the ``max(1, round(top_k · B·H·W))`` largest pixel losses.
+    """
+    if top_k >= 1.0:
+        return F.cross_entropy(logits, label)
+    pix = F.cross_entropy(logits, label, reduction="none").flatten()
+    k = max(1, int(round(top_k * pix.numel())))
+    return pix.topk(k, sorted=False).values.mean()
+
+
+def seg_loss(logits: torch.Tensor, label: torch.Tensor, w_dice: float = 0.0, top_k: float = 1.0) -> torch.Tensor:
+    """Cross-entropy (over the ``top_k`` hardest pixels, ``loss.seg_topk``) + ``w_dice`` ×
+    :func:`soft_dice_loss` (``loss.seg_dice``).
 
     Args:
         logits: (B, C, H, W); label: (B, H, W) int64. w_dice: ≥ 0 (0: CE only, the paper's).
+        top_k: in (0, 1] (1: every pixel, the paper's); :func:`bootstrapped_ce`.
     Returns:
         () float tensor, nats (+ the Dice term).
     """
-    loss = F.cross_entropy(logits, label)
+    loss = bootstrapped_ce(logits, label, top_k)
     if w_dice > 0:
         loss = loss + w_dice * soft_dice_loss(logits, label)
     return loss
@@ -101,10 +121,10 @@ def offset_loss(offsets: torch.Tensor, instances: list[list[dict]], K: torch.Ten
 
 def seg_losses(seg_out: dict, batch: dict, n: int, w) -> dict:
     """The segmentation's loss terms for the first ``n`` frames of a loader ``batch``:
-    ``loss_seg`` (:func:`seg_loss` with ``w.seg_dice``) and, when the network votes centres
+    ``loss_seg`` (:func:`seg_loss` with ``w.seg_dice`` and ``w.seg_topk``) and, when the network votes centres
     (``seg_out["offsets"]``), ``loss_offset`` (:func:`offset_loss`)."""
     logits = seg_out["logits"]
-    out = {"loss_seg": seg_loss(logits, batch["label"][:n].to(logits.device), w.seg_dice)}
+    out = {"loss_seg": seg_loss(logits, batch["label"][:n].to(logits.device), w.seg_dice, w.seg_topk)}
     if seg_out.get("offsets") is not None:
         out["loss_offset"] = offset_loss(seg_out["offsets"], batch["instances"][:n], batch["K"][:n])
     return out

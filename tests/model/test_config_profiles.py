@@ -48,8 +48,9 @@ GOLDEN = json.loads((Path(__file__).parent / "config_profiles_0db6388.json").rea
 #: small be9e8ce5cc7b, paper 7ce26b7a3e0a. Before model.hypothesis_axis_turns, model.mask_shift and
 #: model.class_challenge (session 28): mini d72b878b1e54, small b0190526f309, paper 8616ba5a497a. Before
 #: loss.mask_from_seg (session 30): mini a8796be2c7f2, small 67709e1b7ce8, paper ecab657466d0. Before
-#: model.silhouette_raster (session 31): mini 9e783a749675, small d0e36e5136aa, paper ac191e3e795a.
-HASHES = {"mini": "1614676caa28", "small": "30db677d0895", "paper": "f70445ebbd63"}
+#: model.silhouette_raster (session 31): mini 9e783a749675, small d0e36e5136aa, paper ac191e3e795a. Before
+#: loss.seg_topk (session 33): mini 1614676caa28, small 30db677d0895, paper f70445ebbd63.
+HASHES = {"mini": "b7722c207769", "small": "4d02f55dd992", "paper": "57d13ad1d201"}
 #: config_hash of the golden (old) resolved configs read today: the fields added since take their
 #: defaults (before issue #13's recipe fields: mini b6bb765e4d25, small fa59334e5506, paper d8eb618b2ecc;
 #: before its segmentation / translation fields: mini b3191d20d8c4, small d23743136127, paper 841f9b5779c3;
@@ -69,8 +70,9 @@ HASHES = {"mini": "1614676caa28", "small": "30db677d0895", "paper": "f70445ebbd6
 #: before seg.centre_offsets: mini 4ccf956965a6, small 9562a28cfe5d, paper 93f995657d8a;
 #: before model.twin_check: mini b02d2e6cc31a, small 0ef8e3e94366, paper 7ce26b7a3e0a;
 #: before model.hypothesis_axis_turns, model.mask_shift and model.class_challenge: mini ac36c846a65d, small defdc332fed7, paper 8616ba5a497a;
-#: before loss.mask_from_seg: mini 6d13a672ccc8, small 653a71e2b6c4, paper ecab657466d0)
-OLD_HASHES = {"mini": "4d68f7d5a8bf", "small": "d327056a1eda", "paper": "f70445ebbd63"}
+#: before loss.mask_from_seg: mini 6d13a672ccc8, small 653a71e2b6c4, paper ecab657466d0;
+#: before loss.seg_topk: mini 4d68f7d5a8bf, small d327056a1eda, paper f70445ebbd63)
+OLD_HASHES = {"mini": "da16b22615dc", "small": "7d839fcdf2bf", "paper": "57d13ad1d201"}
 
 
 #: the CPU profiles' training recipe (issue #13): zoom-in crops of the image through an object CNN,
@@ -158,7 +160,9 @@ NEW_FIELDS = {"model.hypotheses": 1, "model.hypothesis_nms_cells": 2.0, "model.h
               "model.mask_refiner": False, "model.mask_refine_rounds": 2, "loss.w_mask": 1.0,
               "loss.mask_from_seg": 0.0,
               # the silhouette drawn from the mesh (session 31; inference key, points by default)
-              "model.silhouette_raster": "points"}
+              "model.silhouette_raster": "points",
+              # hard-pixel mining in the segmentation's CE (session 33; 1 = every pixel, the paper's)
+              "loss.seg_topk": 1.0}
 #: deliberate changes of the CPU profiles since the golden (issue #13: the training recipe that
 #: learns poses in the demo's budget; docs/network.md, "What our own choices bought")
 PROFILE_CHANGES = {"mini": MINI_RECIPE, "small": SMALL_RECIPE, "paper": {}}

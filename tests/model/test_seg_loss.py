@@ -10,7 +10,12 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from sphpose_cli.model.seg_loss import centre_offset_targets, offset_loss, seg_loss, seg_losses, soft_dice_loss
+import pytest
+
+from sphpose_cli.config import LossConfig
+from sphpose_cli.errors import SphposeError
+from sphpose_cli.model.seg_loss import (bootstrapped_ce, centre_offset_targets, offset_loss, seg_loss, seg_losses,
+                                        soft_dice_loss)
 
 
 def test_dice_uniform_prediction_hand_value():
@@ -37,6 +42,37 @@ def test_seg_loss_is_ce_at_weight_zero_and_adds_dice():
     assert torch.allclose(both, ce + 0.5 * soft_dice_loss(logits, label))
     both.backward()
     assert logits.grad is not None and torch.isfinite(logits.grad).all()
+
+
+def test_bootstrapped_ce_hand_values_and_gradient_on_the_hard_pixels_only():
+    """Two classes, four pixels: logit margins 4, 0, -2, 2 for the true class give CEs log(1 + e^-m);
+    the top half is the pixels of margins -2 and 0, the others get no gradient; top_k = 1 is the plain mean."""
+    margins = torch.tensor([4.0, 0.0, -2.0, 2.0])
+    logits = torch.stack([torch.zeros(4), margins]).reshape(1, 2, 2, 2).requires_grad_(True)
+    label = torch.ones(1, 2, 2, dtype=torch.long)
+    ce = [math.log1p(math.exp(-float(m))) for m in margins]
+    assert math.isclose(float(bootstrapped_ce(logits, label, 1.0)), np.mean(ce), rel_tol=1e-6)
+    assert torch.equal(bootstrapped_ce(logits, label, 1.0), F.cross_entropy(logits, label))
+    half = bootstrapped_ce(logits, label, 0.5)
+    assert math.isclose(float(half), (ce[1] + ce[2]) / 2, rel_tol=1e-6)
+    half.backward()
+    hit = logits.grad.abs().sum(1).flatten() > 0
+    assert hit.tolist() == [False, True, True, False]
+    # at least one pixel, however small the fraction
+    assert math.isclose(float(bootstrapped_ce(logits.detach(), label, 1e-6)), ce[2], rel_tol=1e-6)
+
+
+def test_seg_loss_mines_with_the_config_key_and_the_key_is_checked():
+    g = torch.Generator().manual_seed(2)
+    logits = torch.randn(2, 3, 4, 4, generator=g)
+    label = torch.randint(0, 3, (2, 4, 4), generator=g)
+    mined = seg_loss(logits, label, 0.5, 0.25)
+    assert torch.allclose(mined, bootstrapped_ce(logits, label, 0.25) + 0.5 * soft_dice_loss(logits, label))
+    assert float(bootstrapped_ce(logits, label, 0.25)) > float(F.cross_entropy(logits, label))
+    assert LossConfig().seg_topk == 1.0
+    for bad in (0.0, -0.1, 1.5):
+        with pytest.raises(SphposeError, match="loss.seg_topk"):
+            LossConfig(seg_topk=bad)
 
 
 def _inst(mask, t):
@@ -82,7 +118,7 @@ def test_seg_losses_adds_the_offset_term_only_with_offsets():
     m[1:3, 1:3] = True
     batch = {"label": label, "instances": [[_inst(m, (0.0, 0.0, 1.0))]],
              "K": torch.tensor([[[50.0, 0, 4], [0, 50.0, 3], [0, 0, 1]]])}
-    w = SimpleNamespace(seg_dice=0.0)
+    w = SimpleNamespace(seg_dice=0.0, seg_topk=1.0)
     assert set(seg_losses({"logits": logits}, batch, 1, w)) == {"loss_seg"}
     out = seg_losses({"logits": logits, "offsets": torch.zeros(1, 2, 6, 8)}, batch, 1, w)
     assert set(out) == {"loss_seg", "loss_offset"}

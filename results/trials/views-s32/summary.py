@@ -32,9 +32,10 @@ def scores(run: str, arm: str) -> dict:
     return {"test_adds": float(t["auc_adds"]), "test_add_s": float(t["auc_add_or_s"])}
 
 
-print("run,train_frames,object_steps,epoch_steps,arm," + ",".join(COLS))
-for run, frames, ostep, steps in RUNS:
-    for arm in ARMS:
-        w = scores(run, arm)
-        print(",".join([run, str(frames), str(ostep), str(steps), arm]
-                       + [f"{w[k]:.2f}" if k in w else "" for k in COLS]))
+if __name__ == "__main__":
+    print("run,train_frames,object_steps,epoch_steps,arm," + ",".join(COLS))
+    for run, frames, ostep, steps in RUNS:
+        for arm in ARMS:
+            w = scores(run, arm)
+            print(",".join([run, str(frames), str(ostep), str(steps), arm]
+                           + [f"{w[k]:.2f}" if k in w else "" for k in COLS]))
