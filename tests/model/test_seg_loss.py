@@ -7,10 +7,9 @@ import math
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 import torch
 import torch.nn.functional as F
-
-import pytest
 
 from sphpose_cli.config import LossConfig
 from sphpose_cli.errors import SphposeError
@@ -68,6 +67,9 @@ def test_seg_loss_mines_with_the_config_key_and_the_key_is_checked():
     label = torch.randint(0, 3, (2, 4, 4), generator=g)
     mined = seg_loss(logits, label, 0.5, 0.25)
     assert torch.allclose(mined, bootstrapped_ce(logits, label, 0.25) + 0.5 * soft_dice_loss(logits, label))
+    # seg_losses reads the key from the loss section
+    out = seg_losses({"logits": logits}, {"label": label}, 2, LossConfig(seg_dice=0.5, seg_topk=0.25))
+    assert torch.allclose(out["loss_seg"], mined)
     assert float(bootstrapped_ce(logits, label, 0.25)) > float(F.cross_entropy(logits, label))
     assert LossConfig().seg_topk == 1.0
     for bad in (0.0, -0.1, 1.5):
